@@ -1,0 +1,209 @@
+"""The study spec: pydantic v2 models of a VPP damper simulation (SI units throughout).
+
+Defaults are Table 1 of the founding paper (Chodkiewicz, Lengiewicz, Zalewski). Every value the paper leaves
+open carries ``CHOICE`` in its description, saying what we picked and why.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class GeometrySpec(_Section):
+    """Envelope geometry (paper §3, Eqs 7–10)."""
+
+    envelope_radius: float = Field(0.01, gt=0, description="s_r, radius of the damper [m] (Table 1: 0.01).")
+    envelope_height: float = Field(0.05, gt=0, description="s_h, height of the damper [m] (Table 1: 0.05).")
+    foil_sphere_radius: float = Field(
+        0.00025, gt=0, description="r_kf, radius of the spheres that build the envelope [m] (Table 1: 0.00025)."
+    )
+    foil_thickness: float = Field(
+        0.0005,
+        gt=0,
+        description="t_f, foil thickness [m]. CHOICE: the paper gives none; 2 r_kf is the Eq 1 limit t_f >= 2 r_kf.",
+    )
+    envelope: Literal["foil", "rigid"] = Field(
+        "foil", description="'foil': the paper's sphere-net envelope; 'rigid': a rigid cylinder wall of radius s_r."
+    )
+
+
+class FoilSpec(_Section):
+    """Foil material (Eqs 1, 2, 6)."""
+
+    young_modulus: float = Field(100e6, gt=0, description="E_f, Young modulus of the foil [Pa] (Table 1: 100 MPa).")
+    poisson_ratio: float = Field(
+        0.25, gt=0, le=1, description="nu_f (Table 1: 0.25); used as Yade's k_s/k_n ratio of the links and contacts."
+    )
+    density: float = Field(
+        920.0, gt=0, description="Foil density [kg/m^3]. CHOICE: 920, low-density polyethylene foil."
+    )
+    mass_rule: Literal["material", "areal"] = Field(
+        "material",
+        description=(
+            "How foil sphere masses are set. 'material': sphere volume x density. 'areal': the spheres carry the "
+            "foil's areal mass rho_f t_f (a 16 r_kf^2 cell holds three spheres). CHOICE: 'material'."
+        ),
+    )
+    friction_angle: float = Field(
+        0.3, ge=0, lt=1.5707963, description="Foil friction angle [rad]. CHOICE: 0.3 rad (tan = 0.31)."
+    )
+    compression_factor: float = Field(
+        1.0, gt=0, le=1, description="alpha of Eq 6: k_n x alpha for links shorter than 2 r_kf (1 = off)."
+    )
+    modulus_rule: Literal["paper", "membrane-equivalent"] = Field(
+        "paper",
+        description="'paper': E_kf by Eq 2. 'membrane-equivalent': E_kf rescaled so the net has the foil's membrane stiffness.",
+    )
+    bending_factor: float = Field(
+        0.0, ge=0, description="alpha_r: link bending stiffness k_r = r_kf^2 k_s alpha_r (0 = no bending springs)."
+    )
+
+
+class GranulesSpec(_Section):
+    """The granular filling (Table 1)."""
+
+    radius: float = Field(0.001, gt=0, description="r_kg, granule radius [m] (Table 1: 0.001).")
+    radius_spread: float = Field(
+        0.0, ge=0, lt=0.5, description="Relative half-width of a uniform radius distribution (0 = monodisperse)."
+    )
+    young_modulus: float = Field(1.0e9, gt=0, description="E_k [Pa] (Table 1: 1.0 GPa).")
+    poisson_ratio: float = Field(0.25, gt=0, le=1, description="nu_k (Table 1: 0.25), Yade's k_s/k_n.")
+    density: float = Field(1050.0, gt=0, description="Granule density [kg/m^3]. CHOICE: 1050, polystyrene-like.")
+    friction_angle: float = Field(
+        0.5, ge=0, lt=1.5707963, description="Granule friction angle [rad]. CHOICE: 0.5 rad (tan = 0.55)."
+    )
+    count: int | Literal["fill", "none"] = Field(
+        "fill",
+        description="Number of granules seeded, 'fill' (enough to fill the envelope until full) or 'none' (foil only).",
+    )
+    contact_law: Literal["linear", "hertz-mindlin"] = Field(
+        "linear", description="'linear': Yade's Cundall-Strack FrictPhys law (the paper's). 'hertz-mindlin': nonlinear."
+    )
+
+
+class LoadingSpec(_Section):
+    """Pressure boundary condition (Eqs 3–5)."""
+
+    underpressure: float = Field(
+        0.06e6,
+        ge=-1.0e6,
+        le=1.0e6,
+        description="p = p_atm - p_inside [Pa]; > 0 pushes the foil onto the granules. Negative = overpressure.",
+    )
+    ramp_time: float = Field(
+        0.01, ge=0, description="Time to ramp p from 0 to its value [s] (0 = a pressure step). CHOICE: 0.01 s."
+    )
+    hold_time: float = Field(0.01, ge=0, description="Minimum hold at full pressure before the drive [s].")
+    hold_kinetic_energy_ratio: float = Field(
+        1e-4,
+        gt=0,
+        description="Hold ends when kinetic energy < this x the elastic energy (equilibrium criterion).",
+    )
+    hold_max_time: float = Field(0.05, gt=0, description="Give up waiting for equilibrium after this long [s].")
+
+
+class ExcitationSpec(_Section):
+    """Sinusoidal kinematic drive of the top rings and the top plate: x(t) = A sin(2 pi f t)."""
+
+    amplitude: float = Field(
+        0.001, gt=0, description="A [m]. CHOICE: 1 mm (2 % of s_h), as in VPP damper experiments."
+    )
+    frequency: float = Field(
+        20.0,
+        gt=0,
+        description="f [Hz]. CHOICE: 20 Hz, already a time scaling of the ~1 Hz tests; see numerics.time_scaling.",
+    )
+    cycles: int = Field(15, ge=1, description="Number of drive cycles (paper: 15).")
+    waveform: Literal["sine"] = Field("sine", description="Drive waveform.")
+    driven_rows: int = Field(3, ge=1, description="Top envelope rows moved with the top plate (paper: 3).")
+    fixed_rows: int = Field(1, ge=1, description="Bottom envelope rows held fixed (paper: 1).")
+
+
+class FillStageSpec(_Section):
+    """Stage 3: granules fall through the one-way membrane until no more can enter."""
+
+    quiet_time: float = Field(
+        0.01, gt=0, description="Full when no granule entered for this long [s] and kinetic energy is low."
+    )
+    kinetic_energy_per_granule: float = Field(
+        1e-9, gt=0, description="Kinetic-energy threshold per granule for 'settled' [J]."
+    )
+    max_time: float = Field(0.5, gt=0, description="Give up filling after this long [s].")
+    gravity: float = Field(9.81, ge=0, description="Gravitational acceleration during filling [m/s^2].")
+    gravity_in_drive: bool = Field(True, description="Keep gravity on after filling.")
+
+
+class StagesSpec(_Section):
+    fill: FillStageSpec = Field(default_factory=FillStageSpec)
+
+
+class NumericsSpec(_Section):
+    """Integration and engine settings."""
+
+    time_step_safety: float = Field(
+        0.3, gt=0, le=1.0, description="Time step = this x the critical step (P-wave and sqrt(m/k) estimates)."
+    )
+    time_step: float | None = Field(None, gt=0, description="Explicit time step [s]; overrides the safety factor.")
+    force_time_step: bool = Field(False, description="Allow a time step above the stability limit.")
+    local_damping: float = Field(0.2, ge=0, lt=1, description="Yade's Cundall local damping lambda (0 = off).")
+    mass_scaling: float = Field(
+        100.0,
+        ge=1,
+        description="All densities x this (raises the critical step by its square root). CHOICE: 100; see README 'Accuracy and cost'.",
+    )
+    time_scaling: float = Field(
+        1.0, gt=0, description="Protocol speed-up: drive frequency x this, ramp and hold times / this."
+    )
+    neighbour_skin: float = Field(
+        0.2, gt=0, le=2, description="Verlet skin as a fraction of the smallest radius."
+    )
+    threads: int = Field(0, ge=0, description="Engine threads (0 = all cores).")
+    seed: int = Field(1, ge=0, description="Seed of the granule placement.")
+    max_overlap_ratio: float = Field(
+        0.05, gt=0, lt=1, description="Runtime guard: stop when an overlap exceeds this fraction of the smaller radius."
+    )
+
+
+class OutputSpec(_Section):
+    sample_interval: float | None = Field(
+        None, gt=0, description="Time between recorded samples [s]; default: 200 samples per drive cycle."
+    )
+    snapshot_frames: int = Field(0, ge=0, description="Number of particle snapshots over the run (0 = none).")
+
+
+class BackendSpec(_Section):
+    name: str = Field("numba", description="Engine backend: 'numba' (built in) or 'yade'.")
+    options: dict[str, Any] = Field(default_factory=dict, description="Backend-specific options.")
+
+
+class SweepAxis(_Section):
+    field: str = Field(..., description="Dotted field path, e.g. loading.underpressure.")
+    values: list[Any] = Field(..., min_length=1)
+
+
+class SweepSpec(_Section):
+    axes: list[SweepAxis] = Field(default_factory=list)
+    combine: Literal["grid", "zip"] = "grid"
+
+
+class StudySpec(_Section):
+    """A whole study: one VPP damper simulation (or a sweep of them)."""
+
+    name: str = Field("study", pattern=r"^[A-Za-z0-9_.-]+$", description="Study name, used for results/<name>/.")
+    description: str = ""
+    geometry: GeometrySpec = Field(default_factory=GeometrySpec)
+    foil: FoilSpec = Field(default_factory=FoilSpec)
+    granules: GranulesSpec = Field(default_factory=GranulesSpec)
+    loading: LoadingSpec = Field(default_factory=LoadingSpec)
+    excitation: ExcitationSpec = Field(default_factory=ExcitationSpec)
+    stages: StagesSpec = Field(default_factory=StagesSpec)
+    numerics: NumericsSpec = Field(default_factory=NumericsSpec)
+    output: OutputSpec = Field(default_factory=OutputSpec)
+    backend: BackendSpec = Field(default_factory=BackendSpec)
+    sweep: SweepSpec | None = None
