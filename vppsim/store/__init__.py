@@ -1,1 +1,33 @@
-"""vppsim.store."""
+"""vppsim.store: the run.nc schema, atomic netCDF I/O and the results directory (no analysis, no plotting)."""
+
+from vppsim.store.catalog import RunEntry, find_run_directories, read_spec, scan_runs, spec_differences
+from vppsim.store.dataset import DatasetSchemaError, dataset_to_result, result_to_dataset
+from vppsim.store.runs import (
+    RunDirectoryError,
+    RunState,
+    RunWriter,
+    find_finished_run,
+    run_directory,
+    run_id,
+    run_state,
+    write_netcdf_atomic,
+)
+
+__all__ = [
+    "DatasetSchemaError",
+    "RunDirectoryError",
+    "RunEntry",
+    "RunState",
+    "RunWriter",
+    "dataset_to_result",
+    "find_finished_run",
+    "find_run_directories",
+    "read_spec",
+    "result_to_dataset",
+    "run_directory",
+    "run_id",
+    "run_state",
+    "scan_runs",
+    "spec_differences",
+    "write_netcdf_atomic",
+]
