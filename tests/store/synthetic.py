@@ -1,0 +1,143 @@
+"""Synthetic RunResults with an analytic friction-like loop, for store, analysis and report tests.
+
+The drive is x = A sin ω(t − t₀). The reaction force is F = k x + F_y(t) tanh(ẋ / v_s) + c ẋ: a stiffness, a
+smoothed Coulomb friction whose level F_y grows from 40 % to its steady value over the first cycles (so there is a
+transient to detect), and a small viscous part. k and F_y grow with the underpressure, like a VPP damper. The
+energy ledger is integrated from the same force, so loop area and ledger agree and the residual is ~0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vppsim.engine.result import HISTORY_VARIABLES, STAGE_CODES, RunResult, StageRecord
+
+FREQUENCY = 20.0  # Hz
+AMPLITUDE = 1e-3  # m
+VISCOUS_DAMPING = 2.0  # N s/m
+
+
+def stiffness(underpressure: float) -> float:
+    """k [N/m] of the synthetic damper at an underpressure [Pa]."""
+    return 2.0e4 + 0.2 * underpressure
+
+
+def friction_force(underpressure: float) -> float:
+    """Steady friction level F_y [N] at an underpressure [Pa]."""
+    return 5.0 + 2.0e-4 * underpressure
+
+
+def _cumulative_trapezoid(integrand: np.ndarray, time: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(0.5 * (integrand[1:] + integrand[:-1]) * np.diff(time))])
+
+
+def synthetic_run_result(
+    underpressure: float = 60e3,
+    *,
+    cycles: int = 8,
+    samples_per_cycle: int = 200,
+    transient_cycles: float = 1.0,
+    pre_drive_samples: int = 60,
+    completed: bool = True,
+    force_noise: float = 0.0,
+    seed: int = 0,
+) -> RunResult:
+    """A RunResult of ``pre_drive_samples`` samples of build/fill/pressurise followed by ``cycles`` drive cycles.
+
+    ``force_noise`` adds Gaussian noise of that fraction of the peak force to the force history.
+    """
+    sample_interval = 1.0 / (FREQUENCY * samples_per_cycle)
+    omega = 2.0 * np.pi * FREQUENCY
+    drive_samples = cycles * samples_per_cycle + 1
+    time = np.arange(pre_drive_samples + drive_samples) * sample_interval
+    drive_start = time[pre_drive_samples]
+    drive_time = np.clip(time - drive_start, 0.0, None)
+    driving = time >= drive_start
+
+    stage = np.full(time.size, STAGE_CODES["oscillate"], dtype=np.int8)
+    third = pre_drive_samples // 3
+    stage[:third] = STAGE_CODES["build"]
+    stage[third : 2 * third] = STAGE_CODES["fill"]
+    stage[2 * third : pre_drive_samples] = STAGE_CODES["pressurise"]
+
+    displacement = np.where(driving, AMPLITUDE * np.sin(omega * drive_time), 0.0)
+    velocity = np.where(driving, AMPLITUDE * omega * np.cos(omega * drive_time), 0.0)
+    k = stiffness(underpressure)
+    friction_level = friction_force(underpressure) * (
+        1.0 - 0.6 * np.exp(-drive_time * FREQUENCY / transient_cycles)
+    )
+    friction = np.where(driving, friction_level * np.tanh(velocity / (0.05 * AMPLITUDE * omega)), 0.0)
+    viscous = VISCOUS_DAMPING * velocity
+    force = k * displacement + friction + viscous
+    if force_noise:
+        rng = np.random.default_rng(seed)
+        force = force + rng.normal(0.0, force_noise * np.abs(force).max(), force.size)
+
+    pressurising = stage == STAGE_CODES["pressurise"]
+    ramp = np.cumsum(pressurising) / max(int(pressurising.sum()), 1)
+    underpressure_history = np.where(stage < STAGE_CODES["pressurise"], 0.0, underpressure * np.minimum(ramp, 1.0))
+    envelope_volume = np.pi * 0.01**2 * 0.05 * (1.0 - 0.02 * underpressure_history / 1e5)
+    pressure_work = underpressure_history * (envelope_volume[0] - envelope_volume)
+
+    friction_dissipation = _cumulative_trapezoid(friction * velocity, time)
+    damping_dissipation = _cumulative_trapezoid(viscous * velocity, time)
+    drive_work = _cumulative_trapezoid(force * velocity, time)
+    elastic_energy = pressure_work + 0.5 * k * displacement**2
+    kinetic_energy = np.zeros(time.size)
+    gravity_work = np.zeros(time.size)
+    energy_residual = drive_work + pressure_work + gravity_work - (
+        kinetic_energy + elastic_energy + friction_dissipation + damping_dissipation
+    )
+    series = {
+        "displacement": displacement,
+        "force": force,
+        "underpressure": underpressure_history,
+        "envelope_volume": envelope_volume,
+        "contacts": np.where(stage >= STAGE_CODES["fill"], 4000.0 + underpressure_history / 100.0, 0.0),
+        "max_overlap_ratio": np.full(time.size, 0.004) + underpressure_history * 1e-8,
+        "escaped_granules": np.zeros(time.size),
+        "kinetic_energy": kinetic_energy,
+        "elastic_energy": elastic_energy,
+        "friction_dissipation": friction_dissipation,
+        "damping_dissipation": damping_dissipation,
+        "gravity_work": gravity_work,
+        "pressure_work": pressure_work,
+        "drive_work": drive_work,
+        "energy_residual": energy_residual,
+    }
+    assert set(series) == set(HISTORY_VARIABLES)
+    stages = [
+        StageRecord(name, steps=1000 * (code + 1), simulated_time=float(np.ptp(time[stage == code])), wall_time=0.5)
+        for code, name in enumerate(("build", "fill", "pressurise", "oscillate"))
+    ]
+    return RunResult(
+        time=time,
+        series=series,
+        stage=stage,
+        attrs={
+            "backend": "synthetic",
+            "time_step": 1e-7,
+            "threads": 2,
+            "wall_time": 12.5,
+            "particle_steps": 10**7,
+            "drive_frequency": FREQUENCY,
+            "drive_amplitude": AMPLITUDE,
+            "engine_version": "0.0-test",
+        },
+        stages=stages,
+        completed=completed,
+        failure="" if completed else "stopped by the test",
+    )
+
+
+def truncated(result: RunResult, samples: int) -> RunResult:
+    """The first ``samples`` samples of ``result``, marked incomplete (what a checkpoint hands over)."""
+    return RunResult(
+        time=result.time[:samples],
+        series={name: values[:samples] for name, values in result.series.items()},
+        stage=result.stage[:samples],
+        attrs=dict(result.attrs),
+        stages=result.stages[:-1],
+        completed=False,
+        failure="",
+    )
