@@ -6,13 +6,18 @@ open carries ``CHOICE`` in its description, saying what we picked and why.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from vppsim.spec.errors import SpecError, SpecWarning
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    """Base of every section: unknown keys are errors, assignments are validated, inf and NaN are refused."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
 class GeometrySpec(_Section):
@@ -82,6 +87,13 @@ class GranulesSpec(_Section):
         "fill",
         description="Number of granules seeded, 'fill' (enough to fill the envelope until full) or 'none' (foil only).",
     )
+
+    @field_validator("count")
+    @classmethod
+    def _count_positive(cls, count: int | str) -> int | str:
+        if isinstance(count, int) and count < 1:
+            raise ValueError("a granule count must be at least 1; write 'none' for an envelope without granules")
+        return count
     contact_law: Literal["linear", "hertz-mindlin"] = Field(
         "linear", description="'linear': Yade's Cundall-Strack FrictPhys law (the paper's). 'hertz-mindlin': nonlinear."
     )
@@ -140,6 +152,8 @@ class FillStageSpec(_Section):
 
 
 class StagesSpec(_Section):
+    """Settings of the simulation stages that need more than a few values (paper Fig. 6)."""
+
     fill: FillStageSpec = Field(default_factory=FillStageSpec)
 
 
@@ -171,6 +185,8 @@ class NumericsSpec(_Section):
 
 
 class OutputSpec(_Section):
+    """What a run records."""
+
     sample_interval: float | None = Field(
         None, gt=0, description="Time between recorded samples [s]; default: 200 samples per drive cycle."
     )
@@ -178,18 +194,26 @@ class OutputSpec(_Section):
 
 
 class BackendSpec(_Section):
+    """Which engine runs the study."""
+
     name: str = Field("numba", description="Engine backend: 'numba' (built in) or 'yade'.")
     options: dict[str, Any] = Field(default_factory=dict, description="Backend-specific options.")
 
 
 class SweepAxis(_Section):
-    field: str = Field(..., description="Dotted field path, e.g. loading.underpressure.")
-    values: list[Any] = Field(..., min_length=1)
+    """One swept field and the values it takes."""
+
+    field: str = Field(..., description="Dotted path of a single spec value, e.g. loading.underpressure.")
+    values: list[Any] = Field(..., min_length=1, description="Values the field takes, each valid for that field.")
 
 
 class SweepSpec(_Section):
-    axes: list[SweepAxis] = Field(default_factory=list)
-    combine: Literal["grid", "zip"] = "grid"
+    """A family of runs that differ in a few fields."""
+
+    axes: list[SweepAxis] = Field(default_factory=list, description="The swept fields.")
+    combine: Literal["grid", "zip"] = Field(
+        "grid", description="'grid': every combination of the axes' values; 'zip': the i-th value of every axis."
+    )
 
 
 class StudySpec(_Section):
@@ -206,4 +230,24 @@ class StudySpec(_Section):
     numerics: NumericsSpec = Field(default_factory=NumericsSpec)
     output: OutputSpec = Field(default_factory=OutputSpec)
     backend: BackendSpec = Field(default_factory=BackendSpec)
-    sweep: SweepSpec | None = None
+    sweep: SweepSpec | None = Field(None, description="Optional: run a family of variants of this study.")
+
+    @model_validator(mode="after")
+    def _cross_field_rules(self) -> StudySpec:
+        """Apply the rules that involve several fields (vppsim.spec.rules): warn, or raise SpecError.
+
+        SpecError is not a ValueError, so pydantic lets it through unchanged with its field paths; the loader
+        adds file locations.
+        """
+        # Imported here: the rules resolve sweep paths against the models of this module.
+        from vppsim.spec.messages import format_problems
+        from vppsim.spec.rules import check_rules
+
+        findings = check_rules(self)
+        for finding in findings:
+            if finding.severity == "warning":
+                warnings.warn(SpecWarning(format_problems([finding.problem]), finding.problem), stacklevel=2)
+        errors = tuple(finding.problem for finding in findings if finding.severity == "error")
+        if errors:
+            raise SpecError(format_problems(errors), errors)
+        return self
