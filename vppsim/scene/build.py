@@ -5,12 +5,14 @@ after. Materials: index 0 the foil (E_kf of Eq 2, or the membrane-equivalent val
 The table's foil density is the density the foil spheres really have, mass / sphere volume: ρ_f × mass
 scaling for ``mass_rule: material``, the areal-mass equivalent for ``areal``; so a backend that builds
 spheres from a density (Yade) reproduces the masses.
+
+Eq 1 (t_f ≥ 2 r_kf) and the fit of granules and rows are checked when the spec is validated (vppsim.spec.rules);
+the builders here raise ValueError only as a last guard.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 
@@ -37,21 +39,10 @@ def _uses_foil(spec: StudySpec) -> bool:
     return spec.geometry.envelope == "foil"
 
 
-def _check_foil_discretisation(spec: StudySpec) -> None:
-    """Warn when Eq 1, t_f ≥ 2 r_kf, does not hold (the paper's model assumes it; see its Remark)."""
-    diameter = 2.0 * spec.geometry.foil_sphere_radius
-    if spec.geometry.foil_thickness < diameter * (1.0 - 1e-12):
-        warnings.warn(
-            f"Eq 1 violated: foil thickness {spec.geometry.foil_thickness:g} m < foil sphere diameter "
-            f"{diameter:g} m; the net is stiffer in compression than the foil (consider foil.compression_factor)",
-            stacklevel=3,
-        )
-
-
 def _effects(spec: StudySpec, has_granules: bool, has_particles: bool) -> EffectSet:
     """The effects the spec calls for (see ARCHITECTURE §2)."""
     foil = _uses_foil(spec)
-    angles = [spec.foil.friction_angle] if foil or spec.geometry.envelope == "rigid" else []
+    angles = [spec.foil.friction_angle]  # the foil net's, or the rigid cylinder's, which stands in for it
     if has_granules:
         angles.append(spec.granules.friction_angle)
     filling = has_granules and spec.stages.fill.gravity > 0.0
@@ -84,7 +75,6 @@ def build_scene(spec: StudySpec) -> Scene:
     foil_radius = spec.geometry.foil_sphere_radius
 
     if foil:
-        _check_foil_discretisation(spec)
         envelope = build_envelope(spec.geometry, spec.excitation.fixed_rows, spec.excitation.driven_rows)
         foil_positions, foil_kind, lattice = envelope.positions, envelope.kind, envelope.lattice
         foil_motion = np.full(envelope.n_particles, Motion.FREE, dtype=np.int8)
