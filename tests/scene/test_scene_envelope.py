@@ -51,6 +51,14 @@ def test_table1_counts(table1_envelope):
     assert lattice.centres.shape == (62 * 48,)
     # circumferential links: 49 odd rows x 125 (seam included); height links: 62 odd columns x 97
     assert lattice.links.shape == (49 * 125 + 62 * 97, 2) == (12139, 2)
+    positions = table1_envelope.positions
+    np.testing.assert_allclose(np.hypot(positions[:, 0], positions[:, 1]), lattice.s_rm, rtol=1e-14)
+    np.testing.assert_allclose(positions[:, 2], 2 * lattice.site_j * 0.00025, rtol=1e-14)
+    angle = np.arctan2(positions[:, 1], positions[:, 0]) % (2 * np.pi)
+    np.testing.assert_allclose(angle, lattice.site_k * lattice.phi, atol=1e-12)
+    # the paper's loop order: k outer, j inner
+    assert (lattice.site_k[0], lattice.site_j[0], lattice.site_j[1]) == (0, 3, 5)
+    assert np.all(np.diff(lattice.site_k) >= 0)
 
 
 def test_floor_tolerance_keeps_exact_quotients():
@@ -108,7 +116,8 @@ def test_every_centre_has_four_neighbours_but_the_odd_top_row(height):
         [grid[(ck + 1) % lattice.n_kfc, cj], grid[ck, cj + 1], grid[ck - 1, cj], grid[ck, cj - 1]], axis=1
     )
     np.testing.assert_array_equal(lattice.centre_neighbours, expected_neighbours)
-    arm = np.linalg.norm(envelope.positions[lattice.centre_neighbours] - envelope.positions[lattice.centres][:, None], axis=2)
+    centre_positions = envelope.positions[lattice.centres][:, None]
+    arm = np.linalg.norm(envelope.positions[lattice.centre_neighbours] - centre_positions, axis=2)
     np.testing.assert_allclose(arm, 2 * 0.00025, rtol=1e-12)
 
 

@@ -42,6 +42,7 @@ from vppsim.spec.study import FoilSpec, GeometrySpec
 
 FIRST_ROW = 2  # the paper's loop starts the height index at j = 2
 FLOOR_RELATIVE_TOLERANCE = 1e-9  # floor(x) counts x within this relative distance below an integer as that integer
+MEMBRANE_EQUIVALENT_FACTOR = 1.0  # E_kf / (Eq 2 value) for 'membrane-equivalent'; to be calibrated (issue 4)
 
 
 def floor_with_tolerance(value: float) -> int:
@@ -82,7 +83,7 @@ class LatticeDimensions:
 
 
 def lattice_dimensions(geometry: GeometrySpec) -> LatticeDimensions:
-    """Eqs 7–10 for the spec's geometry. Raises ValueError when the lattice would have fewer than 3 columns or rows."""
+    """Eqs 7–10 for the spec's geometry. Raises ValueError for fewer than 3 columns or rows."""
     sphere_radius = geometry.foil_sphere_radius
     n_kfc = floor_with_tolerance(2.0 * math.pi * geometry.envelope_radius / (2.0 * sphere_radius))  # Eq 8
     n_kfh = floor_with_tolerance(geometry.envelope_height / (2.0 * sphere_radius))  # Eq 10
@@ -212,11 +213,13 @@ def paper_modulus(foil: FoilSpec, geometry: GeometrySpec) -> float:
     return 2.0 * foil.young_modulus * geometry.foil_thickness / (2.0 * geometry.foil_sphere_radius)
 
 
-def membrane_equivalent_modulus(foil: FoilSpec, geometry: GeometrySpec, factor: float = 1.0) -> float:
+def membrane_equivalent_modulus(
+    foil: FoilSpec, geometry: GeometrySpec, factor: float = MEMBRANE_EQUIVALENT_FACTOR
+) -> float:
     """E_kf [Pa] that gives the sphere net the membrane stiffness E_f t_f of the real foil.
 
-    For now Eq 2 times ``factor`` (default 1, i.e. the paper's value). The factor is to be calibrated by the
-    inflation test (issue 4): a foil cylinder under internal overpressure p, whose radial displacement should
+    For now Eq 2 times ``factor`` (default MEMBRANE_EQUIVALENT_FACTOR = 1, i.e. the paper's value). The factor
+    is to be calibrated by the inflation test (issue 4): a foil cylinder under internal overpressure p, whose radial displacement should
     be the thin-shell u = p r² / (E_f t_f); the calibrated factor is the ratio of the net's u to that.
     """
     return factor * paper_modulus(foil, geometry)
