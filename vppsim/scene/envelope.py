@@ -219,8 +219,9 @@ def membrane_equivalent_modulus(
     """E_kf [Pa] that gives the sphere net the membrane stiffness E_f t_f of the real foil.
 
     For now Eq 2 times ``factor`` (default MEMBRANE_EQUIVALENT_FACTOR = 1, i.e. the paper's value). The factor
-    is to be calibrated by the inflation test (issue 4): a foil cylinder under internal overpressure p, whose radial displacement should
-    be the thin-shell u = p r² / (E_f t_f); the calibrated factor is the ratio of the net's u to that.
+    is to be calibrated by the inflation test (issue 4): a foil cylinder under internal overpressure p, whose
+    radial displacement should be the thin-shell u = p r² / (E_f t_f); with factor 1, the calibrated factor
+    is the net's u divided by that (the net's stiffness scales with E_kf).
     """
     return factor * paper_modulus(foil, geometry)
 
