@@ -14,7 +14,6 @@ A killed run therefore leaves a readable run.nc of its last checkpoint, marked `
 
 from __future__ import annotations
 
-import dataclasses
 import datetime as _datetime
 import enum
 import hashlib
