@@ -103,6 +103,19 @@ def test_partial_cycles_at_both_ends_are_dropped():
     np.testing.assert_allclose(metrics["dissipated_energy"], math.pi * DAMPING * OMEGA * AMPLITUDE**2, rtol=1e-3)
 
 
+def test_rest_before_and_after_the_drive_is_not_a_cycle():
+    time, displacement, force = viscous_ellipse(cycles=4)
+    period_samples = 200
+    rest = np.zeros(2 * period_samples)
+    sample_interval = time[1] - time[0]
+    padded_time = np.arange(time.size + 2 * rest.size) * sample_interval
+    padded_displacement = np.concatenate([rest, displacement, rest])
+    padded_force = np.concatenate([rest, force, rest])
+    metrics = cycle_metrics_from_arrays(padded_time, padded_displacement, padded_force)
+    assert metrics.sizes["cycle"] == 4
+    np.testing.assert_allclose(metrics["dissipated_energy"], math.pi * DAMPING * OMEGA * AMPLITUDE**2, rtol=1e-3)
+
+
 def test_estimated_frequency_matches_the_given_one():
     time, displacement, force = viscous_ellipse(cycles=6.3)
     estimated = cycle_metrics_from_arrays(time, displacement, force)

@@ -75,6 +75,9 @@ DEFAULT_MINIMUM_STEADY_CYCLES = 3
 #: smaller than this cannot produce a spurious crossing.
 CROSSING_HYSTERESIS = 0.2
 
+#: A cycle whose amplitude is below this fraction of the largest cycle amplitude is a rest period, not a cycle.
+MINIMUM_AMPLITUDE_FRACTION = 0.5
+
 #: A cycle boundary may lie this fraction of a period outside the samples (rounding of the last sample time).
 BOUNDARY_SLACK = 1e-3
 
@@ -298,13 +301,17 @@ def cycle_metrics_from_arrays(
         for name, value in values.items():
             rows[name].append(float(value))
 
-    cycle_numbers = np.arange(1, boundaries.size, dtype=np.int32)
+    columns = {name: np.asarray(values) for name, values in rows.items()}
+    # Windows where the drive stood still (samples before or after the motion) are no cycles.
+    moving = columns["amplitude"] >= MINIMUM_AMPLITUDE_FRACTION * columns["amplitude"].max()
+    columns = {name: values[moving] for name, values in columns.items()}
+    cycle_numbers = np.arange(1, int(moving.sum()) + 1, dtype=np.int32)
     data_vars = {
-        name: xr.Variable(("cycle",), np.asarray(rows[name]), {"units": units, "long_name": long_name})
+        name: xr.Variable(("cycle",), columns[name], {"units": units, "long_name": long_name})
         for name, (units, long_name) in CYCLE_VARIABLES.items()
     }
     start = steady_state_start(
-        np.asarray(rows["dissipated_energy"]),
+        columns["dissipated_energy"],
         relative_tolerance=relative_tolerance,
         minimum_cycles=minimum_steady_cycles,
     )
