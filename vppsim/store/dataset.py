@@ -193,7 +193,8 @@ def result_to_dataset(
     }
     data_vars["stage"] = _stage_variable(result.stage, time.size)
     data_vars.update(_stage_log_variables(result.stages))
-    coords = {"time": xr.Variable(("time",), time, {"units": "s", "long_name": "simulated time since the start of the run"})}
+    time_attributes = {"units": "s", "long_name": "simulated time since the start of the run"}
+    coords = {"time": xr.Variable(("time",), time, time_attributes)}
 
     backend = str(result.attrs["backend"])
     created = _datetime.datetime.now(_datetime.timezone.utc).isoformat(timespec="seconds")
