@@ -17,6 +17,7 @@ from typing import Any
 
 from pydantic import ValidationError
 from ruamel.yaml import YAML
+from ruamel.yaml.representer import RoundTripRepresenter
 
 from vppsim.spec.errors import SpecError, SpecWarning
 from vppsim.spec.messages import format_problems, problems_from_validation_error
@@ -67,9 +68,26 @@ def load_spec_text(text: str, overrides: Sequence[str] = (), file: str = "<strin
     return validate_raw(apply_overrides(parse_study_text(text, file), overrides))
 
 
+class _SpecRepresenter(RoundTripRepresenter):
+    """ruamel's round-trip representer, but strings holding Unicode line breaks are written double-quoted.
+
+    ruamel would single-quote NEL (U+0085), which a YAML reader then folds like a newline; double quotes
+    escape it, so such strings survive the round trip.
+    """
+
+    def represent_str(self, data: str):
+        if any(character in data for character in "\x85\u2028\u2029"):
+            return self.represent_scalar("tag:yaml.org,2002:str", data, style='"')
+        return super().represent_str(data)
+
+
+_SpecRepresenter.add_representer(str, _SpecRepresenter.represent_str)
+
+
 def dump_spec(spec: StudySpec) -> str:
     """The full effective spec as YAML text (every field, defaults included); loads back to an equal spec."""
     yaml = YAML(typ="rt")
+    yaml.Representer = _SpecRepresenter
     yaml.default_flow_style = False
     yaml.width = 4096
     stream = io.StringIO()

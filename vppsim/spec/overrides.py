@@ -56,34 +56,32 @@ def parse_override(number: int, text: str) -> tuple[Override, Any]:
 
 
 def _set_value(data: CommentedMap, override: Override, value: Any) -> None:
+    """Set ``value`` at the override's path, creating missing sections; list items must already exist."""
     node: Any = data
-    for depth, segment in enumerate(override.path[:-1]):
+    path = override.path
+    for depth, segment in enumerate(path):
+        last = depth == len(path) - 1
         if isinstance(segment, int):
             if not isinstance(node, list) or segment >= len(node):
                 length = len(node) if isinstance(node, list) else 0
                 raise _override_error(
                     override.label,
-                    f"{dotted(override.path[:depth])} has {length} item(s), so index {segment} does not exist. "
-                    "Use an existing index, or write the whole list, e.g. sweep.axes=[...].",
+                    f"{dotted(path[:depth])} has {length} item(s) in the study, so item {segment} does not exist. "
+                    f"Use an existing index, or set the whole list ({dotted(path[:depth])}=[...]).",
                 )
-            node = node[segment]
-            continue
-        if segment not in node or node[segment] is None:
-            node[segment] = CommentedMap()
-        elif not isinstance(node[segment], Mapping):
+        elif not isinstance(node, Mapping):
             raise _override_error(
                 override.label,
-                f"{dotted(override.path[: depth + 1])} is not a section in the study file, so it has no "
-                f"'{override.path[depth + 1]}'. Fix the file first.",
+                f"{dotted(path[:depth])} is not a mapping in the study, so it has no '{segment}'. Fix the file, or "
+                f"set {dotted(path[:depth])} as a whole.",
             )
-        node = node[segment]
-    last = override.path[-1]
-    if isinstance(last, int) and (not isinstance(node, list) or last >= len(node)):
-        raise _override_error(
-            override.label,
-            f"{dotted(override.path[:-1])} has no item {last}. Use an existing index, or set the whole list.",
-        )
-    node[last] = value
+        if last:
+            node[segment] = value
+        elif isinstance(segment, str) and node.get(segment) is None and not isinstance(path[depth + 1], int):
+            node[segment] = CommentedMap()
+            node = node[segment]
+        else:
+            node = node[segment] if isinstance(segment, int) else node.get(segment)
 
 
 def apply_overrides(raw_mapping: RawStudy | Mapping, overrides: Sequence[str]) -> RawStudy:
