@@ -16,6 +16,7 @@ import json
 import sys
 import traceback
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -35,11 +36,16 @@ class CliState:
     debug: bool = False
 
 
-def _print_user_warning(message, category, filename, lineno, file=None, line=None, _default=warnings.showwarning):
-    if isinstance(message, UserWarningMessage):
-        typer.echo(f"warning: {message}", err=True)
-    else:
-        _default(message, category, filename, lineno, file, line)
+def _user_warning_printer(fallback: Callable[..., None]) -> Callable[..., None]:
+    """A ``warnings.showwarning`` that prints user warnings as paragraphs and hands the rest to ``fallback``."""
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if isinstance(message, UserWarningMessage):
+            typer.echo(f"warning: {message}", err=True)
+        else:
+            fallback(message, category, filename, lineno, file, line)
+
+    return show
 
 
 class _UserErrorGroup(TyperGroup):
@@ -47,7 +53,7 @@ class _UserErrorGroup(TyperGroup):
 
     def invoke(self, ctx: click.Context) -> Any:
         previous_showwarning = warnings.showwarning
-        warnings.showwarning = _print_user_warning
+        warnings.showwarning = _user_warning_printer(previous_showwarning)
         try:
             return super().invoke(ctx)
         except UserError as error:

@@ -60,7 +60,9 @@ def test_show_json_gives_the_paper_lattice():
 
 
 def test_show_applies_overrides():
-    result = runner.invoke(app, ["show", str(STUDIES / "paper_table1.yaml"), "--json", "geometry.envelope_height=0.025"])
+    study = str(STUDIES / "paper_table1.yaml")
+
+    result = runner.invoke(app, ["show", study, "--json", "geometry.envelope_height=0.025"])
 
     assert json.loads(result.stdout)["derived"]["n_kfh"] == 50
 

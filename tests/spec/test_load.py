@@ -242,9 +242,8 @@ def test_spec_imports_no_numpy_and_nothing_downstream():
         "import sys, vppsim.spec, vppsim.spec.load;"
         "print(sorted(m for m in sys.modules if m == 'numpy' or m.startswith('vppsim')))"
     )
-    modules = json.loads(
-        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.replace("'", '"')
-    )
+    completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    modules = json.loads(completed.stdout.replace("'", '"'))
 
     assert "numpy" not in modules
     assert [module for module in modules if not module.startswith("vppsim.spec")] == ["vppsim", "vppsim.errors"]

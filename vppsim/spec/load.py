@@ -108,15 +108,11 @@ def spec_hash(spec: StudySpec) -> str:
 def json_schema() -> dict[str, Any]:
     """JSON Schema (draft 2020-12) of a study file, for editors and yaml-language-server."""
     schema = StudySpec.model_json_schema(mode="validation")
-    return {"$schema": JSON_SCHEMA_DIALECT, "title": "vppsim study", **{k: v for k, v in schema.items() if k != "title"}}
+    body = {key: value for key, value in schema.items() if key != "title"}
+    return {"$schema": JSON_SCHEMA_DIALECT, "title": "vppsim study", **body}
 
 
 def json_schema_text() -> str:
     """:func:`json_schema` as the text of ``studies/vppsim.schema.json`` (indented, trailing newline)."""
     return json.dumps(json_schema(), indent=2, sort_keys=False) + "\n"
 
-
-def load_spec_with_hash(path: str | Path, overrides: Sequence[str] = ()) -> tuple[StudySpec, str]:
-    """:func:`load_spec` and :func:`spec_hash` of the result."""
-    spec = load_spec(path, overrides)
-    return spec, spec_hash(spec)

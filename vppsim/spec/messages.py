@@ -218,5 +218,6 @@ def problems_from_validation_error(error: ValidationError, data: Any, root: type
             problems.append(SpecProblem(path, first["input"], rule, hint))
         else:
             resolved = _resolved(root, path)
-            problems.append(SpecProblem(path, first["input"], _rule_from_messages(details), _value_hint(details, resolved, path)))
+            rule, hint = _rule_from_messages(details), _value_hint(details, resolved, path)
+            problems.append(SpecProblem(path, first["input"], rule, hint))
     return problems

@@ -38,7 +38,9 @@ def parse_override(number: int, text: str) -> tuple[Override, Any]:
         )
     segments = key.split(".")
     if any(not segment for segment in segments):
-        raise _override_error(label, f"'{key}' has an empty segment. Write the path as section.field, e.g. granules.radius.")
+        raise _override_error(
+            label, f"'{key}' has an empty segment. Write the path as section.field, e.g. granules.radius."
+        )
     try:
         resolved = resolve(StudySpec, segments)
     except PathError as error:
