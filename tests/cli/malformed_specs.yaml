@@ -1,4 +1,4 @@
-# Malformed studies, each run through `vppsim validate` (tests/cli/test_malformed_specs.py).
+# Malformed studies, each run through `vppsim validate` (tests/cli/test_cli_malformed_specs.py).
 #
 # id:        test id
 # study:     the YAML written to study.yaml (omit it to run on a file that does not exist)
