@@ -87,6 +87,9 @@ class GranulesSpec(_Section):
         "fill",
         description="Number of granules seeded, 'fill' (enough to fill the envelope until full) or 'none' (foil only).",
     )
+    contact_law: Literal["linear", "hertz-mindlin"] = Field(
+        "linear", description="'linear': Yade's Cundall-Strack FrictPhys law (the paper's). 'hertz-mindlin': nonlinear."
+    )
 
     @field_validator("count")
     @classmethod
@@ -94,9 +97,6 @@ class GranulesSpec(_Section):
         if isinstance(count, int) and count < 1:
             raise ValueError("a granule count must be at least 1; write 'none' for an envelope without granules")
         return count
-    contact_law: Literal["linear", "hertz-mindlin"] = Field(
-        "linear", description="'linear': Yade's Cundall-Strack FrictPhys law (the paper's). 'hertz-mindlin': nonlinear."
-    )
 
 
 class LoadingSpec(_Section):
