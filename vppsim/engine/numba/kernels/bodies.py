@@ -1,0 +1,374 @@
+"""Per-particle kernel: wall contacts, gather of all interaction forces, and Yade's leapfrog integration.
+
+Gathering (each particle sums the pair and link outputs that concern it) instead of scattering keeps the
+parallel loop free of write races and its sums in a fixed order, so results do not depend on scheduling.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numba
+
+from vppsim.engine.numba.laws import coulomb_cap, linear_stiffness, rotate_shear
+
+FREE = 0
+FIXED = 1
+DRIVEN = 2
+GRANULE = 0
+
+
+@numba.njit(inline="always", cache=True)
+def _damp(acceleration, velocity, dt, damping):
+    """Yade's Cundall local damping of one component: a (1 - λ sign(a (v + a dt/2)))."""
+    product = acceleration * (velocity + 0.5 * dt * acceleration)
+    if product > 0.0:
+        return acceleration * (1.0 - damping)
+    if product < 0.0:
+        return acceleration * (1.0 + damping)
+    return acceleration
+
+
+@functools.lru_cache(maxsize=None)
+def make_body_kernel(
+    contacts: bool,
+    links: bool,
+    pressure: bool,
+    planes: bool,
+    cylinder: bool,
+    membrane: bool,
+    friction: bool,
+    gravity: bool,
+    damping: bool,
+    drive: bool,
+    parallel: bool = True,
+):
+    """Return ``advance_bodies(bodies, materials, pairs, links, centres, walls, params, controls_step)``.
+
+    ``controls_step`` = (gravity_z, drive_velocity, membrane_height). Returns the largest squared
+    displacement since the last neighbour-list build and the largest wall overlap ratio.
+    """
+    CONTACTS = contacts
+    LINKS = links
+    PRESSURE = pressure
+    PLANES = planes
+    CYLINDER = cylinder
+    MEMBRANE = membrane
+    FRICTION = friction
+    GRAVITY = gravity
+    DAMPING = damping
+    DRIVE = drive
+
+    @numba.njit(parallel=parallel, cache=True)
+    def advance_bodies(bodies, materials, pairs, links, centres, walls, params, gravity_z, drive_velocity, membrane_height):
+        position = bodies.position
+        velocity = bodies.velocity
+        spin = bodies.angular_velocity
+        force = bodies.force
+        torque = bodies.torque
+        radius = bodies.radius
+        mass = bodies.mass
+        inertia = bodies.inertia
+        material = bodies.material
+        motion = bodies.motion
+        kind = bodies.kind
+        centre_index = bodies.centre_index
+        entered = bodies.entered
+        reference = bodies.reference_position
+        friction_dissipation = bodies.friction_dissipation
+        damping_dissipation = bodies.damping_dissipation
+        drive_work = bodies.drive_work
+        pressure_work = bodies.pressure_work
+        gravity_work = bodies.gravity_work
+        young = materials.young_modulus
+        ratio = materials.poisson_ratio
+        tan_friction = materials.tan_friction
+        row_start = pairs.row_start
+        by_other_start = pairs.by_other_start
+        by_other_pair = pairs.by_other_pair
+        pair_force = pairs.force_on_owner
+        pair_arm = pairs.torque_arm
+        pair_penetration = pairs.penetration
+        pair_dissipation = pairs.dissipation
+        link_start = links.by_particle_start
+        link_index = links.by_particle_link
+        link_sign = links.by_particle_sign
+        link_force = links.force_on_first
+        link_torque_first = links.torque_on_first
+        link_torque_second = links.torque_on_second
+        centre_force = centres.force
+        wall_point = walls.point
+        wall_normal = walls.normal
+        wall_motion = walls.motion
+        wall_active = walls.active
+        wall_is_membrane = walls.is_membrane
+        wall_young = walls.young_modulus
+        wall_ratio = walls.poisson_ratio
+        wall_tan = walls.tan_friction
+        wall_shear = walls.shear_force
+        wall_last_normal = walls.contact_normal
+        wall_force = walls.force_on_particle
+        wall_penetration = walls.penetration
+        wall_elastic = walls.elastic_energy
+        cyl = walls.cylinder
+        n_planes = wall_point.shape[0]
+        dt = params.time_step
+        lam = params.local_damping
+        max_shift_sq = 0.0
+        max_wall_overlap = 0.0
+        for a in numba.prange(position.shape[0]):
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            ra = radius[a]
+            if CONTACTS:
+                slip = 0.0
+                for p in range(row_start[a], row_start[a + 1]):
+                    arm = ra - 0.5 * pair_penetration[p]
+                    fx += pair_force[p, 0]
+                    fy += pair_force[p, 1]
+                    fz += pair_force[p, 2]
+                    tx += arm * pair_arm[p, 0]
+                    ty += arm * pair_arm[p, 1]
+                    tz += arm * pair_arm[p, 2]
+                    slip += pair_dissipation[p]
+                for q in range(by_other_start[a], by_other_start[a + 1]):
+                    p = by_other_pair[q]
+                    arm = ra - 0.5 * pair_penetration[p]
+                    fx -= pair_force[p, 0]
+                    fy -= pair_force[p, 1]
+                    fz -= pair_force[p, 2]
+                    tx += arm * pair_arm[p, 0]
+                    ty += arm * pair_arm[p, 1]
+                    tz += arm * pair_arm[p, 2]
+                    slip += pair_dissipation[p]
+                friction_dissipation[a] += 0.5 * slip
+            if LINKS:
+                for q in range(link_start[a], link_start[a + 1]):
+                    l = link_index[q]
+                    if link_sign[q] > 0.0:
+                        fx += link_force[l, 0]
+                        fy += link_force[l, 1]
+                        fz += link_force[l, 2]
+                        tx += link_torque_first[l, 0]
+                        ty += link_torque_first[l, 1]
+                        tz += link_torque_first[l, 2]
+                    else:
+                        fx -= link_force[l, 0]
+                        fy -= link_force[l, 1]
+                        fz -= link_force[l, 2]
+                        tx += link_torque_second[l, 0]
+                        ty += link_torque_second[l, 1]
+                        tz += link_torque_second[l, 2]
+            pfx = 0.0
+            pfy = 0.0
+            pfz = 0.0
+            if PRESSURE:
+                c = centre_index[a]
+                if c >= 0:
+                    pfx = centre_force[c, 0]
+                    pfy = centre_force[c, 1]
+                    pfz = centre_force[c, 2]
+            plate_fz = 0.0  # force of driven plates on this particle (z), for the drive work
+            if PLANES or CYLINDER:
+                ma = material[a]
+                if MEMBRANE:
+                    if kind[a] == GRANULE and entered[a] == 0 and position[a, 2] + ra <= membrane_height:
+                        entered[a] = 1
+                for w in range(n_planes + 1):
+                    if w < n_planes:
+                        if not PLANES:
+                            continue
+                        if wall_active[w] == 0 or (wall_is_membrane[w] != 0 and entered[a] == 0):
+                            wall_force[a, w, 0] = 0.0
+                            wall_force[a, w, 1] = 0.0
+                            wall_force[a, w, 2] = 0.0
+                            wall_shear[a, w, 0] = 0.0
+                            wall_shear[a, w, 1] = 0.0
+                            wall_shear[a, w, 2] = 0.0
+                            wall_penetration[a, w] = -1.0
+                            wall_elastic[a, w] = 0.0
+                            continue
+                        gap = (
+                            (position[a, 0] - wall_point[w, 0]) * wall_normal[w, 0]
+                            + (position[a, 1] - wall_point[w, 1]) * wall_normal[w, 1]
+                            + (position[a, 2] - wall_point[w, 2]) * wall_normal[w, 2]
+                        )
+                        nx = -wall_normal[w, 0]
+                        ny = -wall_normal[w, 1]
+                        nz = -wall_normal[w, 2]
+                        e_wall = wall_young[w]
+                        nu_wall = wall_ratio[w]
+                        tan_wall = wall_tan[w]
+                        wall_vz = drive_velocity if (DRIVE and wall_motion[w] == DRIVEN) else 0.0
+                    else:
+                        if not CYLINDER:
+                            continue
+                        rxy = math.sqrt(position[a, 0] ** 2 + position[a, 1] ** 2)
+                        gap = cyl[0] - rxy
+                        if rxy > 0.0:
+                            nx = position[a, 0] / rxy
+                            ny = position[a, 1] / rxy
+                        else:
+                            nx = 1.0
+                            ny = 0.0
+                        nz = 0.0
+                        e_wall = cyl[1]
+                        nu_wall = cyl[2]
+                        tan_wall = cyl[3]
+                        wall_vz = 0.0
+                    un = ra - gap
+                    if un <= 0.0:
+                        wall_force[a, w, 0] = 0.0
+                        wall_force[a, w, 1] = 0.0
+                        wall_force[a, w, 2] = 0.0
+                        wall_shear[a, w, 0] = 0.0
+                        wall_shear[a, w, 1] = 0.0
+                        wall_shear[a, w, 2] = 0.0
+                        wall_penetration[a, w] = un
+                        wall_elastic[a, w] = 0.0
+                        continue
+                    max_wall_overlap = max(max_wall_overlap, un / ra)
+                    # walls use the sphere radius on both sides (Yade's convention)
+                    kn, ks = linear_stiffness(young[ma], ra, ratio[ma], e_wall, ra, nu_wall)
+                    normal_force = kn * un
+                    energy = 0.5 * kn * un * un
+                    fsx = 0.0
+                    fsy = 0.0
+                    fsz = 0.0
+                    if FRICTION:
+                        ox = wall_last_normal[a, w, 0]
+                        oy = wall_last_normal[a, w, 1]
+                        oz = wall_last_normal[a, w, 2]
+                        twist = 0.5 * dt * (ox * spin[a, 0] + oy * spin[a, 1] + oz * spin[a, 2])
+                        fsx, fsy, fsz = rotate_shear(
+                            wall_shear[a, w, 0], wall_shear[a, w, 1], wall_shear[a, w, 2], ox, oy, oz, nx, ny, nz, twist
+                        )
+                        vx = -(velocity[a, 0] + ra * (spin[a, 1] * nz - spin[a, 2] * ny))
+                        vy = -(velocity[a, 1] + ra * (spin[a, 2] * nx - spin[a, 0] * nz))
+                        vz = wall_vz - (velocity[a, 2] + ra * (spin[a, 0] * ny - spin[a, 1] * nx))
+                        vn = vx * nx + vy * ny + vz * nz
+                        fsx -= ks * (vx - vn * nx) * dt
+                        fsy -= ks * (vy - vn * ny) * dt
+                        fsz -= ks * (vz - vn * nz) * dt
+                        fsx, fsy, fsz, slip_wall = coulomb_cap(
+                            fsx, fsy, fsz, normal_force, min(tan_friction[ma], tan_wall), ks
+                        )
+                        friction_dissipation[a] += slip_wall
+                        energy += 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
+                    wall_shear[a, w, 0] = fsx
+                    wall_shear[a, w, 1] = fsy
+                    wall_shear[a, w, 2] = fsz
+                    wall_last_normal[a, w, 0] = nx
+                    wall_last_normal[a, w, 1] = ny
+                    wall_last_normal[a, w, 2] = nz
+                    wfx = -(normal_force * nx + fsx)
+                    wfy = -(normal_force * ny + fsy)
+                    wfz = -(normal_force * nz + fsz)
+                    wall_force[a, w, 0] = wfx
+                    wall_force[a, w, 1] = wfy
+                    wall_force[a, w, 2] = wfz
+                    wall_penetration[a, w] = un
+                    wall_elastic[a, w] = energy
+                    arm = ra - 0.5 * un
+                    fx += wfx
+                    fy += wfy
+                    fz += wfz
+                    tx += arm * (ny * wfz - nz * wfy)
+                    ty += arm * (nz * wfx - nx * wfz)
+                    tz += arm * (nx * wfy - ny * wfx)
+                    if DRIVE and w < n_planes and wall_motion[w] == DRIVEN:
+                        plate_fz += wfz
+            fx += pfx
+            fy += pfy
+            fz += pfz
+            force[a, 0] = fx
+            force[a, 1] = fy
+            force[a, 2] = fz
+            torque[a, 0] = tx
+            torque[a, 1] = ty
+            torque[a, 2] = tz
+            state = motion[a]
+            if state == FREE:
+                inv_m = 1.0 / mass[a]
+                ax = fx * inv_m
+                ay = fy * inv_m
+                az = fz * inv_m
+                if GRAVITY:
+                    az += gravity_z
+                vx0 = velocity[a, 0]
+                vy0 = velocity[a, 1]
+                vz0 = velocity[a, 2]
+                if DAMPING:
+                    dax = _damp(ax, vx0, dt, lam)
+                    day = _damp(ay, vy0, dt, lam)
+                    daz = _damp(az, vz0, dt, lam)
+                    # work of the damping force over the step, m (a - a_damped)·v_mean dt
+                    vmx = vx0 + 0.5 * dt * dax
+                    vmy = vy0 + 0.5 * dt * day
+                    vmz = vz0 + 0.5 * dt * daz
+                    damping_dissipation[a] += mass[a] * dt * ((ax - dax) * vmx + (ay - day) * vmy + (az - daz) * vmz)
+                    ax = dax
+                    ay = day
+                    az = daz
+                vx = vx0 + dt * ax
+                vy = vy0 + dt * ay
+                vz = vz0 + dt * az
+                velocity[a, 0] = vx
+                velocity[a, 1] = vy
+                velocity[a, 2] = vz
+                dxs = vx * dt
+                dys = vy * dt
+                dzs = vz * dt
+                position[a, 0] += dxs
+                position[a, 1] += dys
+                position[a, 2] += dzs
+                if GRAVITY:
+                    gravity_work[a] += mass[a] * gravity_z * dzs
+                if PRESSURE:
+                    pressure_work[a] += pfx * dxs + pfy * dys + pfz * dzs
+                inv_i = 1.0 / inertia[a]
+                bx = tx * inv_i
+                by = ty * inv_i
+                bz = tz * inv_i
+                if DAMPING:
+                    wx0 = spin[a, 0]
+                    wy0 = spin[a, 1]
+                    wz0 = spin[a, 2]
+                    dbx = _damp(bx, wx0, dt, lam)
+                    dby = _damp(by, wy0, dt, lam)
+                    dbz = _damp(bz, wz0, dt, lam)
+                    damping_dissipation[a] += inertia[a] * dt * (
+                        (bx - dbx) * (wx0 + 0.5 * dt * dbx)
+                        + (by - dby) * (wy0 + 0.5 * dt * dby)
+                        + (bz - dbz) * (wz0 + 0.5 * dt * dbz)
+                    )
+                    bx = dbx
+                    by = dby
+                    bz = dbz
+                spin[a, 0] += dt * bx
+                spin[a, 1] += dt * by
+                spin[a, 2] += dt * bz
+            elif state == DRIVEN:
+                if DRIVE:
+                    velocity[a, 2] = drive_velocity
+                    dzs = drive_velocity * dt
+                    position[a, 2] += dzs
+                    # the drive holds the body on its path against all interaction forces
+                    drive_work[a] -= fz * dzs
+                    if PRESSURE:
+                        # pressure on a driven centre: the drive works against it (balance of its work)
+                        pressure_work[a] += pfz * dzs
+            if DRIVE and plate_fz != 0.0:
+                drive_work[a] += plate_fz * drive_velocity * dt
+            sx = position[a, 0] - reference[a, 0]
+            sy = position[a, 1] - reference[a, 1]
+            sz = position[a, 2] - reference[a, 2]
+            max_shift_sq = max(max_shift_sq, sx * sx + sy * sy + sz * sz)
+        return max_shift_sq, max_wall_overlap
+
+    return advance_bodies

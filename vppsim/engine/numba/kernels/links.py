@@ -1,0 +1,118 @@
+"""Foil links: bonded neighbours of the envelope net (Yade CohFrictPhys-like, unbreakable).
+
+Normal force k_n (L0 - d), with k_n·α when the link is shorter than its rest length 2 r_kf (Eq 6); shear
+force updated incrementally like a contact but never capped; optional bending springs k_r.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numba
+
+from vppsim.engine.numba.laws import rotate_shear
+
+
+@functools.lru_cache(maxsize=None)
+def make_link_kernel(bending: bool, parallel: bool = True):
+    """Return ``link_forces(bodies, links, params)``; each link writes only its own slots."""
+    BENDING = bending
+
+    @numba.njit(parallel=parallel, cache=True)
+    def link_forces(bodies, links, params):
+        position = bodies.position
+        velocity = bodies.velocity
+        spin = bodies.angular_velocity
+        radius = bodies.radius
+        first = links.first
+        second = links.second
+        rest = links.rest_length
+        shear = links.shear_force
+        moment = links.bending_moment
+        last_normal = links.normal
+        force_out = links.force_on_first
+        torque_first = links.torque_on_first
+        torque_second = links.torque_on_second
+        elastic = links.elastic_energy
+        dt = params.time_step
+        kn_tension = params.link_normal_stiffness
+        kn_compression = params.link_normal_stiffness * params.link_compression_factor  # Eq 6
+        ks = params.link_shear_stiffness
+        kr = params.link_bending_stiffness
+        for q in numba.prange(first.shape[0]):
+            a = first[q]
+            b = second[q]
+            dx = position[b, 0] - position[a, 0]
+            dy = position[b, 1] - position[a, 1]
+            dz = position[b, 2] - position[a, 2]
+            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            nx = dx / dist
+            ny = dy / dist
+            nz = dz / dist
+            un = rest[q] - dist
+            kn = kn_compression if un > 0.0 else kn_tension
+            normal_force = kn * un
+            ox = last_normal[q, 0]
+            oy = last_normal[q, 1]
+            oz = last_normal[q, 2]
+            if ox == 0.0 and oy == 0.0 and oz == 0.0:
+                ox = nx
+                oy = ny
+                oz = nz
+            twist = 0.5 * dt * (ox * (spin[a, 0] + spin[b, 0]) + oy * (spin[a, 1] + spin[b, 1]) + oz * (spin[a, 2] + spin[b, 2]))
+            fsx, fsy, fsz = rotate_shear(shear[q, 0], shear[q, 1], shear[q, 2], ox, oy, oz, nx, ny, nz, twist)
+            ra = radius[a]
+            rb = radius[b]
+            vx = (velocity[b, 0] - rb * (spin[b, 1] * nz - spin[b, 2] * ny)) - (velocity[a, 0] + ra * (spin[a, 1] * nz - spin[a, 2] * ny))
+            vy = (velocity[b, 1] - rb * (spin[b, 2] * nx - spin[b, 0] * nz)) - (velocity[a, 1] + ra * (spin[a, 2] * nx - spin[a, 0] * nz))
+            vz = (velocity[b, 2] - rb * (spin[b, 0] * ny - spin[b, 1] * nx)) - (velocity[a, 2] + ra * (spin[a, 0] * ny - spin[a, 1] * nx))
+            vn = vx * nx + vy * ny + vz * nz
+            fsx -= ks * (vx - vn * nx) * dt
+            fsy -= ks * (vy - vn * ny) * dt
+            fsz -= ks * (vz - vn * nz) * dt
+            shear[q, 0] = fsx
+            shear[q, 1] = fsy
+            shear[q, 2] = fsz
+            last_normal[q, 0] = nx
+            last_normal[q, 1] = ny
+            last_normal[q, 2] = nz
+            energy = 0.5 * kn * un * un + 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
+            fx = -(normal_force * nx + fsx)
+            fy = -(normal_force * ny + fsy)
+            fz = -(normal_force * nz + fsz)
+            force_out[q, 0] = fx
+            force_out[q, 1] = fy
+            force_out[q, 2] = fz
+            geometric_overlap = ra + rb - dist
+            arm_a = ra - 0.5 * geometric_overlap
+            arm_b = rb - 0.5 * geometric_overlap
+            cx = ny * fz - nz * fy
+            cy = nz * fx - nx * fz
+            cz = nx * fy - ny * fx
+            mx = 0.0
+            my = 0.0
+            mz = 0.0
+            if BENDING:
+                # incremental bending moment from the tangential relative spin, carried with the frame
+                mx, my, mz = rotate_shear(moment[q, 0], moment[q, 1], moment[q, 2], ox, oy, oz, nx, ny, nz, twist)
+                wx = spin[b, 0] - spin[a, 0]
+                wy = spin[b, 1] - spin[a, 1]
+                wz = spin[b, 2] - spin[a, 2]
+                wn = wx * nx + wy * ny + wz * nz
+                mx -= kr * (wx - wn * nx) * dt
+                my -= kr * (wy - wn * ny) * dt
+                mz -= kr * (wz - wn * nz) * dt
+                moment[q, 0] = mx
+                moment[q, 1] = my
+                moment[q, 2] = mz
+                energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
+            torque_first[q, 0] = arm_a * cx - mx
+            torque_first[q, 1] = arm_a * cy - my
+            torque_first[q, 2] = arm_a * cz - mz
+            torque_second[q, 0] = arm_b * cx + mx
+            torque_second[q, 1] = arm_b * cy + my
+            torque_second[q, 2] = arm_b * cz + mz
+            elastic[q] = energy
+
+    return link_forces

@@ -1,0 +1,72 @@
+"""Contact laws as small inlined Numba functions shared by the pair, wall and link kernels.
+
+Conventions follow Yade (ScGeom + FrictPhys + Law2_ScGeom_FrictPhys_CundallStrack): ``n`` points from body 1
+to body 2, ``u_n`` > 0 is the penetration depth, the force returned acts on body 1 (body 2 gets its negative),
+and the shear force is the incrementally updated history ``F_s`` (the force on body 1 is -(F_n n + F_s)).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+
+@numba.njit(inline="always", cache=True)
+def linear_stiffness(young_a, radius_a, ratio_a, young_b, radius_b, ratio_b):
+    """Yade FrictPhys: k_n = 2 (E_a R_a)(E_b R_b)/(E_a R_a + E_b R_b); k_s likewise with ν E R (ν = k_s/k_n)."""
+    stiff_a = young_a * radius_a
+    stiff_b = young_b * radius_b
+    kn = 2.0 * stiff_a * stiff_b / (stiff_a + stiff_b)
+    shear_a = ratio_a * stiff_a
+    shear_b = ratio_b * stiff_b
+    ks = 2.0 * shear_a * shear_b / (shear_a + shear_b)
+    return kn, ks
+
+
+@numba.njit(inline="always", cache=True)
+def hertz_coefficients(young_a, radius_a, poisson_a, young_b, radius_b, poisson_b):
+    """Yade Ip2_FrictMat_FrictMat_MindlinPhys: F_n = K_no u_n^1.5, k_s = K_so sqrt(u_n)."""
+    e_star = young_a * young_b / ((1.0 - poisson_a**2) * young_b + (1.0 - poisson_b**2) * young_a)
+    r_star = radius_a * radius_b / (radius_a + radius_b)
+    g_mean = 0.5 * (young_a / (2.0 * (1.0 + poisson_a)) + young_b / (2.0 * (1.0 + poisson_b)))
+    poisson_mean = 0.5 * (poisson_a + poisson_b)
+    kno = 4.0 / 3.0 * e_star * math.sqrt(r_star)
+    kso = 2.0 * math.sqrt(4.0 * r_star) * g_mean / (2.0 - poisson_mean)
+    return kno, kso
+
+
+@numba.njit(inline="always", cache=True)
+def rotate_shear(fx, fy, fz, old_x, old_y, old_z, nx, ny, nz, twist_angle):
+    """Yade ScGeom::rotate: carry the shear force with the contact frame (normal change, then twist)."""
+    ax = old_y * nz - old_z * ny
+    ay = old_z * nx - old_x * nz
+    az = old_x * ny - old_y * nx
+    gx = fx - (fy * az - fz * ay)
+    gy = fy - (fz * ax - fx * az)
+    gz = fz - (fx * ay - fy * ax)
+    tx = twist_angle * old_x
+    ty = twist_angle * old_y
+    tz = twist_angle * old_z
+    return (
+        gx - (gy * tz - gz * ty),
+        gy - (gz * tx - gx * tz),
+        gz - (gx * ty - gy * tx),
+    )
+
+
+@numba.njit(inline="always", cache=True)
+def coulomb_cap(fx, fy, fz, normal_force, tan_friction, ks):
+    """Cap |F_s| at |F_n| tan φ; return the capped force and Yade's plastic dissipation ((trial-F_s)/k_s)·F_s."""
+    max_sq = (normal_force * tan_friction) ** 2
+    f_sq = fx * fx + fy * fy + fz * fz
+    if f_sq <= max_sq:
+        return fx, fy, fz, 0.0
+    ratio = math.sqrt(max_sq / f_sq)
+    cx = fx * ratio
+    cy = fy * ratio
+    cz = fz * ratio
+    dissipation = ((fx - cx) * cx + (fy - cy) * cy + (fz - cz) * cz) / ks
+    if dissipation < 0.0:
+        dissipation = 0.0
+    return cx, cy, cz, dissipation

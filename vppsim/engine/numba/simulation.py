@@ -1,0 +1,272 @@
+"""A running Numba simulation: owns the engine arrays, advances them in compiled chunks, reports the ledger.
+
+Python only orchestrates here: it calls the compiled multi-step loop, rebuilds the neighbour list when the
+loop asks for it, checks the runtime guard, and evaluates the energy ledger with numpy between chunks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numba
+import numpy as np
+
+from vppsim.engine.numba import state as engine_state
+from vppsim.engine.numba.neighbours import build_pairs, empty_pairs
+from vppsim.engine.numba.step import FINISHED, OVERLAP_GUARD, REBUILD_NEIGHBOURS, build_advance
+from vppsim.scene.scene import EffectSet, Motion, ParticleKind, Scene
+
+
+#: Below this many particles the serial kernels are faster than launching parallel regions every step.
+PARALLEL_THRESHOLD = 3000
+
+
+class SimulationUnstable(RuntimeError):
+    """The runtime guard stopped the run; the message names the likely cause and the fix."""
+
+
+@dataclasses.dataclass
+class StageControls:
+    """Loads of the current stage (SI). See :class:`vppsim.engine.numba.state.Controls`."""
+
+    gravity_z: float = 0.0
+    pressure: float = 0.0
+    pressure_target: float = 0.0
+    pressure_rate: float = 0.0
+    drive_amplitude: float = 0.0
+    drive_omega: float = 0.0
+    drive_time_origin: float = 0.0
+    membrane_height: float = 0.0
+
+
+@dataclasses.dataclass
+class Ledger:
+    """Energy ledger (J). Cumulative works and dissipations since the simulation began."""
+
+    kinetic_energy: float
+    elastic_energy: float
+    friction_dissipation: float
+    damping_dissipation: float
+    gravity_work: float
+    pressure_work: float
+    drive_work: float
+    energy_residual: float
+
+
+class Simulation:
+    """Numba DEM state of one scene plus the compiled step of the current effects.
+
+    Parameters: ``time_step`` (s), ``local_damping`` (Yade's λ), ``skin`` (m, Verlet skin),
+    ``max_overlap_ratio`` (guard: largest admissible u_n / min radius), ``threads`` (0 = all cores).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        time_step: float,
+        local_damping: float,
+        skin: float,
+        max_overlap_ratio: float = 0.05,
+        threads: int = 0,
+    ) -> None:
+        self.scene = scene
+        self.effects = scene.effects
+        self.threads = threads if threads > 0 else numba.config.NUMBA_NUM_THREADS
+        numba.set_num_threads(self.threads)
+        self.parallel = self.threads > 1 and scene.n_particles >= PARALLEL_THRESHOLD
+        self.bodies = engine_state.make_bodies(scene)
+        self.materials = engine_state.make_materials(scene)
+        self.links = engine_state.make_links(scene)
+        self.centres = engine_state.make_pressure_centres(scene)
+        self.walls = engine_state.make_walls(scene)
+        self.params = engine_state.make_params(scene, time_step, local_damping, skin)
+        self.max_overlap_ratio = max_overlap_ratio
+        self.controls = StageControls(gravity_z=float(scene.gravity[2]))
+        self.time = 0.0
+        self.steps = 0
+        self.neighbour_builds = 0
+        self.pairs = empty_pairs(scene.n_particles)
+        self._needs_rebuild = True
+        self._removed = dict.fromkeys(
+            ("friction_dissipation", "damping_dissipation", "drive_work", "pressure_work", "gravity_work"), 0.0
+        )
+        self._energy_offset = 0.0
+        self._energy_offset = -self._stored_energy()
+
+    # -- configuration -------------------------------------------------------------------------------
+    @property
+    def time_step(self) -> float:
+        return self.params.time_step
+
+    def set_effects(self, effects: EffectSet) -> None:
+        """Switch the compiled step (e.g. gravity only while filling); the state carries over unchanged."""
+        self.effects = effects
+
+    def set_wall_active(self, wall: int, active: bool) -> None:
+        self.walls.active[wall] = 1 if active else 0
+
+    def move_wall(self, wall: int, point: np.ndarray) -> None:
+        self.walls.point[wall] = point
+
+    # -- time loop -----------------------------------------------------------------------------------
+    def _rebuild(self) -> None:
+        b = self.bodies
+        if self.effects.granular_contact:
+            self.pairs = build_pairs(b.position, b.radius, b.motion, self.links.partners, self.params.skin, self.pairs)
+        b.reference_position[:] = b.position
+        self.neighbour_builds += 1
+        self._needs_rebuild = False
+
+    def advance(self, n_steps: int) -> None:
+        """Advance ``n_steps`` time steps under the current controls; raises SimulationUnstable on the guard."""
+        advance = build_advance(self.effects, self.parallel)
+        done = 0
+        while done < n_steps:
+            if self._needs_rebuild:
+                self._rebuild()
+            c = self.controls
+            controls = engine_state.Controls(
+                time=self.time,
+                gravity_z=c.gravity_z,
+                pressure_start=c.pressure,
+                pressure_rate=c.pressure_rate,
+                pressure_max=c.pressure_target,
+                drive_amplitude=c.drive_amplitude,
+                drive_omega=c.drive_omega,
+                drive_time_origin=c.drive_time_origin,
+                membrane_height=c.membrane_height,
+            )
+            steps, status, max_overlap = advance(
+                self.bodies, self.materials, self.pairs, self.links, self.centres, self.walls, self.params,
+                controls, n_steps - done, self.max_overlap_ratio,
+            )
+            done += steps
+            self.steps += steps
+            self.time += steps * self.params.time_step
+            c.pressure = self._ramped_pressure(c, steps)
+            if status == REBUILD_NEIGHBOURS:
+                self._needs_rebuild = True
+            elif status == OVERLAP_GUARD:
+                raise SimulationUnstable(
+                    f"overlap {max_overlap:.3g} of a particle radius exceeded the guard "
+                    f"{self.max_overlap_ratio:.3g} at t = {self.time:.6g} s (step {self.steps}). Likely causes: a time "
+                    "step too close to the stability limit, a load (pressure, drive) applied too fast for the "
+                    "contact stiffness, or too soft granules. Fix: lower numerics.time_step_safety, lengthen "
+                    "loading.ramp_time, or raise the mass scaling."
+                )
+            elif status != FINISHED:
+                raise RuntimeError(f"unknown engine status {status}")
+        self._check_finite()
+
+    def _ramped_pressure(self, c: StageControls, steps: int) -> float:
+        p = c.pressure + c.pressure_rate * steps * self.params.time_step
+        if c.pressure_rate > 0:
+            return min(p, c.pressure_target)
+        if c.pressure_rate < 0:
+            return max(p, c.pressure_target)
+        return p
+
+    def _check_finite(self) -> None:
+        b = self.bodies
+        if not (np.isfinite(b.position).all() and np.isfinite(b.velocity).all()):
+            raise SimulationUnstable(
+                f"non-finite positions or velocities at t = {self.time:.6g} s (step {self.steps}): the integration "
+                "diverged. Likely cause: a time step above the stability limit (numerics.time_step or "
+                "force_time_step). Fix: lower numerics.time_step_safety or raise numerics.mass_scaling."
+            )
+
+    # -- measurements --------------------------------------------------------------------------------
+    def free_mask(self) -> np.ndarray:
+        return self.bodies.motion == Motion.FREE
+
+    def kinetic_energy(self) -> float:
+        """Translational + rotational kinetic energy of the free bodies (J)."""
+        b = self.bodies
+        free = self.free_mask()
+        v_sq = np.einsum("ij,ij->i", b.velocity[free], b.velocity[free])
+        w_sq = np.einsum("ij,ij->i", b.angular_velocity[free], b.angular_velocity[free])
+        return float(0.5 * np.dot(b.mass[free], v_sq) + 0.5 * np.dot(b.inertia[free], w_sq))
+
+    def elastic_energy(self) -> float:
+        """Energy stored in contacts, wall contacts and links (J), as evaluated in the last step."""
+        total = float(self.pairs.elastic_energy.sum()) if self.effects.granular_contact else 0.0
+        total += float(self.walls.elastic_energy.sum())
+        if self.effects.foil_links:
+            total += float(self.links.elastic_energy.sum())
+        return total
+
+    def _stored_energy(self) -> float:
+        return self.kinetic_energy() + self.elastic_energy()
+
+    def ledger(self) -> Ledger:
+        b = self.bodies
+        gone = self._removed
+        gravity = float(b.gravity_work.sum()) + gone["gravity_work"]
+        pressure = float(b.pressure_work.sum()) + gone["pressure_work"]
+        drive = float(b.drive_work.sum()) + gone["drive_work"]
+        friction = float(b.friction_dissipation.sum()) + gone["friction_dissipation"]
+        damping = float(b.damping_dissipation.sum()) + gone["damping_dissipation"]
+        kinetic = self.kinetic_energy()
+        elastic = self.elastic_energy()
+        residual = gravity + pressure + drive - (kinetic + elastic + self._energy_offset) - friction - damping
+        return Ledger(kinetic, elastic, friction, damping, gravity, pressure, drive, residual)
+
+    def remove_particles(self, remove: np.ndarray) -> int:
+        """Delete the particles where ``remove`` (N,) is True (granules left above the membrane after filling).
+
+        The removed particles' accumulated works and dissipations stay in the ledger, and the stored energy
+        they carried away is booked so that the energy residual stays continuous. Returns how many went.
+        """
+        remove = np.asarray(remove, dtype=bool)
+        if not remove.any():
+            return 0
+        if self.scene.lattice is not None and remove[: self.scene.n_foil].any():
+            raise ValueError("only granules can be removed; the foil lattice indices must stay valid")
+        before = self.ledger().energy_residual
+        keep = ~remove
+        b = self.bodies
+        for name in ("friction_dissipation", "damping_dissipation", "drive_work", "pressure_work", "gravity_work"):
+            self._removed[name] += float(getattr(b, name)[remove].sum())
+        self.bodies = engine_state.Bodies(*(np.ascontiguousarray(field[keep]) for field in b))
+        w = self.walls
+        self.walls = w._replace(
+            **{
+                name: np.ascontiguousarray(getattr(w, name)[keep])
+                for name in ("shear_force", "contact_normal", "force_on_particle", "penetration", "elastic_energy")
+            }
+        )
+        n = int(keep.sum())
+        self.links = self.links._replace(
+            by_particle_start=np.ascontiguousarray(self.links.by_particle_start[: n + 1]),
+            partners=np.ascontiguousarray(self.links.partners[keep]),
+        )
+        self.pairs = empty_pairs(n)
+        self._needs_rebuild = True
+        self._energy_offset += self.ledger().energy_residual - before
+        return int(remove.sum())
+
+    def contact_count(self) -> int:
+        n = int(np.count_nonzero(self.pairs.penetration > 0.0)) if self.effects.granular_contact else 0
+        return n + int(np.count_nonzero(self.walls.penetration > 0.0))
+
+    def max_overlap_ratio_now(self) -> float:
+        ratio = 0.0
+        if self.effects.granular_contact and self.pairs.other.shape[0]:
+            r = self.bodies.radius
+            smaller = np.minimum(r[self.pairs.owner], r[self.pairs.other])
+            ratio = float(np.max(self.pairs.penetration / smaller, initial=0.0))
+        wall = self.walls.penetration / self.bodies.radius[:, None]
+        return max(ratio, float(np.max(wall, initial=0.0)))
+
+    def drive_reaction(self) -> float:
+        """Force the drive applies to hold the driven bodies and plates on their path, along +z (N)."""
+        b = self.bodies
+        driven = b.motion == Motion.DRIVEN
+        on_driven_particles = float(b.force[driven, 2].sum())
+        driven_walls = np.flatnonzero((self.walls.motion == Motion.DRIVEN) & (self.walls.active == 1))
+        on_plates = -float(self.walls.force_on_particle[:, driven_walls, 2].sum())
+        return -(on_driven_particles + on_plates)
+
+    def granule_indices(self) -> np.ndarray:
+        return np.flatnonzero(self.bodies.kind == ParticleKind.GRANULE)

@@ -1,0 +1,93 @@
+"""The compiled time loop, specialised per EffectSet (an absent effect is compiled out, so it costs nothing).
+
+``build_advance(effects)`` returns ``advance(bodies, materials, pairs, links, centres, walls, params,
+controls, max_steps, max_overlap_ratio) -> (steps_done, status, max_overlap)``. It runs many steps per call
+and returns early when the neighbour list must be rebuilt or the overlap guard trips. Flags are closure
+constants (Numba prunes their dead branches); all values are arguments, so a sweep compiles once.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numba
+
+from vppsim.engine.numba.kernels.bodies import make_body_kernel
+from vppsim.engine.numba.kernels.contacts import make_pair_kernel
+from vppsim.engine.numba.kernels.links import make_link_kernel
+from vppsim.engine.numba.kernels.pressure import make_pressure_kernel
+from vppsim.scene.scene import EffectSet
+
+#: ``advance`` status codes
+FINISHED = 0
+REBUILD_NEIGHBOURS = 1
+OVERLAP_GUARD = 2
+
+
+@functools.lru_cache(maxsize=None)
+def build_advance(effects: EffectSet, parallel: bool = True):
+    """Compile (once per EffectSet and parallel/serial choice) the multi-step loop for a scene's effects.
+
+    Serial kernels win on small scenes, where launching a parallel region costs more than the work in it.
+    """
+    CONTACTS = effects.granular_contact
+    LINKS = effects.foil_links
+    PRESSURE = effects.pressure
+    DRIVE = effects.drive
+    pair_forces = make_pair_kernel(effects.friction, effects.hertz_mindlin, parallel)
+    link_forces = make_link_kernel(effects.foil_bending, parallel)
+    pressure_forces = make_pressure_kernel(parallel)
+    advance_bodies = make_body_kernel(
+        contacts=effects.granular_contact,
+        links=effects.foil_links,
+        pressure=effects.pressure,
+        planes=effects.plane_walls,
+        cylinder=effects.cylinder_wall,
+        membrane=effects.fill_membrane,
+        friction=effects.friction,
+        gravity=effects.gravity,
+        damping=effects.local_damping,
+        drive=effects.drive,
+        parallel=parallel,
+    )
+
+    # Not cached on disk: it closes over the kernels (which are), and linking them is quick.
+    @numba.njit
+    def advance(bodies, materials, pairs, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
+        dt = params.time_step
+        half_skin_sq = 0.25 * params.skin * params.skin
+        max_overlap = 0.0
+        for step in range(max_steps):
+            t = controls.time + step * dt
+            if CONTACTS:
+                max_overlap = pair_forces(bodies, materials, pairs, dt)
+            if LINKS:
+                link_forces(bodies, links, params)
+            if PRESSURE:
+                p = controls.pressure_start + controls.pressure_rate * step * dt
+                if controls.pressure_rate > 0.0 and p > controls.pressure_max:
+                    p = controls.pressure_max
+                elif controls.pressure_rate < 0.0 and p < controls.pressure_max:
+                    p = controls.pressure_max
+                pressure_forces(bodies, centres, p)
+            drive_velocity = 0.0
+            if DRIVE:
+                omega = controls.drive_omega
+                phase = t - controls.drive_time_origin
+                # exact path increment: the driven bodies land on A sin(omega t) every step
+                drive_velocity = (
+                    controls.drive_amplitude * (math.sin(omega * (phase + dt)) - math.sin(omega * phase)) / dt
+                )
+            shift_sq, wall_overlap = advance_bodies(
+                bodies, materials, pairs, links, centres, walls, params,
+                controls.gravity_z, drive_velocity, controls.membrane_height,
+            )
+            max_overlap = max(max_overlap, wall_overlap)
+            if max_overlap > max_overlap_ratio:
+                return step + 1, OVERLAP_GUARD, max_overlap
+            if shift_sq > half_skin_sq:
+                return step + 1, REBUILD_NEIGHBOURS, max_overlap
+        return max_steps, FINISHED, max_overlap
+
+    return advance
