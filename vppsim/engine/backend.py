@@ -1,0 +1,76 @@
+"""The backend interface: anything that can run a Scene through a Protocol and return a RunResult.
+
+A backend declares its capabilities (which effects it reproduces exactly); a scene asking for an effect a
+backend lacks is refused with :class:`UnsupportedEffect` before anything runs, never silently approximated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Protocol as TypingProtocol
+
+from vppsim.engine.result import RunResult
+from vppsim.errors import UserError
+from vppsim.scene.protocol import Protocol
+from vppsim.scene.scene import EffectSet, Scene
+
+
+class UnsupportedEffect(UserError):
+    """The chosen backend cannot reproduce an effect the scene calls for."""
+
+
+class BackendUnavailable(UserError):
+    """The backend's software is missing on this machine (the message says how to install it)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Capabilities:
+    """Effects (EffectSet field names) a backend reproduces, and free-form notes for ``vppsim backends``."""
+
+    effects: frozenset[str]
+    notes: str = ""
+
+    def check(self, backend_name: str, effects: EffectSet) -> None:
+        """Raise UnsupportedEffect naming every effect of ``effects`` this backend lacks."""
+        wanted = {f.name for f in dataclasses.fields(effects) if getattr(effects, f.name)}
+        missing = sorted(wanted - self.effects)
+        if missing:
+            raise UnsupportedEffect(
+                f"backend '{backend_name}' cannot reproduce the effect(s) {', '.join(missing)} that this study "
+                f"calls for, and vppsim does not approximate silently. Use the 'numba' backend, or change the study "
+                f"so it does not need them."
+            )
+
+
+#: Called by a backend with partial results while it runs (the store checkpoints them).
+CheckpointSink = Callable[[RunResult], None]
+
+
+class StageProgress(TypingProtocol):
+    """Progress reporting of a running backend (a rich progress bar in the CLI, nothing in tests)."""
+
+    def start_stage(self, name: str, total: float, unit: str) -> None: ...
+
+    def advance_to(self, done: float) -> None: ...
+
+    def end_stage(self) -> None: ...
+
+
+class Backend(TypingProtocol):
+    name: str
+
+    def capabilities(self) -> Capabilities: ...
+
+    def availability(self) -> str | None:
+        """None when usable here, else a sentence saying what is missing and how to install it."""
+        ...
+
+    def run(
+        self,
+        scene: Scene,
+        protocol: Protocol,
+        *,
+        progress: StageProgress | None = None,
+        checkpoint: CheckpointSink | None = None,
+    ) -> RunResult: ...

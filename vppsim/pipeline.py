@@ -1,0 +1,63 @@
+"""The whole flow of one run in a few lines: spec -> scene -> backend -> store -> metrics."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from vppsim import __version__
+from vppsim.engine.backend import StageProgress
+from vppsim.engine.registry import get_backend
+from vppsim.scene.build import build_protocol, build_scene
+from vppsim.spec.load import dump_spec, spec_hash
+from vppsim.spec.study import StudySpec
+from vppsim.store.runs import RunWriter, find_finished_run, run_id
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOutcome:
+    """Where a run landed and how it ended."""
+
+    directory: Path
+    reused: bool
+    completed: bool
+    failure: str = ""
+
+
+def run_identifier(spec: StudySpec, backend_name: str | None = None) -> str:
+    """Content address of the run a spec asks for (spec hash, backend, engine version)."""
+    return run_id(spec_hash(spec), backend_name or spec.backend.name, __version__)
+
+
+def run_study(
+    spec: StudySpec,
+    *,
+    results_root: Path | str = "results",
+    backend_name: str | None = None,
+    force: bool = False,
+    progress: StageProgress | None = None,
+) -> RunOutcome:
+    """Run ``spec`` (or reuse its finished run) into ``results_root/<study>/<run-id>/``."""
+    if backend_name and backend_name != spec.backend.name:
+        spec = spec.model_copy(update={"backend": spec.backend.model_copy(update={"name": backend_name, "options": {}})})
+    identifier = run_identifier(spec)
+    finished = find_finished_run(results_root, spec.name, identifier)
+    if finished is not None and not force:
+        return RunOutcome(finished, reused=True, completed=True)
+    backend = get_backend(spec.backend.name, spec.backend.options)
+    scene = build_scene(spec)
+    protocol = build_protocol(spec)
+    backend.capabilities().check(backend.name, scene.effects)
+    with RunWriter.create(
+        results_root,
+        spec.name,
+        spec_yaml=dump_spec(spec),
+        spec_hash=spec_hash(spec),
+        seed=spec.numerics.seed,
+        backend=backend.name,
+        engine_version=__version__,
+        force=force,
+    ) as writer:
+        result = backend.run(scene, protocol, progress=progress, checkpoint=writer.checkpoint)
+        writer.finish(result)
+    return RunOutcome(writer.directory, reused=False, completed=result.completed, failure=result.failure)
