@@ -1,0 +1,129 @@
+"""Preparing a worker process for sweep runs: its thread budget, its private Numba cache, its lifetime.
+
+Numba compilation. Every worker process compiles the engine once, into a Numba cache directory that no other
+live process uses, so workers never race on one on-disk cache (concurrent writers of one cache each compile
+the same kernels and overwrite each other's index files). The private directories are *slots*
+``<cache root>/slot-<k>``: a worker claims the lowest-numbered slot no live process holds, by an exclusive
+``flock`` on ``slot-<k>.lock`` kept for the rest of its life (the operating system releases it when the process
+dies, even by SIGKILL), and points ``NUMBA_CACHE_DIR`` at it before the engine is imported. Slots persist, so
+the next sweep's workers (or a Dask worker restarted by its nanny) find their kernels compiled and only load
+them. The cache root is ``$VPPSIM_WORKER_CACHE`` or ``$XDG_CACHE_HOME/vppsim/numba-workers``
+(``~/.cache/...``), on each worker's own machine. We chose this over warming one shared cache in the driver:
+it needs no driver-side compile, works unchanged on remote Dask workers, and a kernel specialisation the
+warm-up missed could not reintroduce the race.
+
+Threads. A worker process gets ``NUMBA_NUM_THREADS`` = its thread budget, so that workers x threads <= cores
+on each machine; a study with ``numerics.threads = 0`` ("all cores") then uses the budget, and its spec (and
+run-id) stays the same whatever the number of workers.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import fcntl
+import itertools
+import os
+import signal
+import sys
+from pathlib import Path
+from typing import IO, Any
+
+WORKER_CACHE_VARIABLE = "VPPSIM_WORKER_CACHE"
+"""Environment variable naming the root of the per-worker Numba cache slots."""
+
+_PR_SET_PDEATHSIG = 1
+"""prctl option (linux/prctl.h): the signal this process receives when its parent dies."""
+
+_claimed_slot: tuple[Path, IO[str]] | None = None
+"""This process's cache slot and the open lock file that holds it (kept open for the life of the process)."""
+
+
+def available_cores() -> int:
+    """CPU cores this process may run on (its affinity mask where the OS has one, else the CPU count)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def thread_budget(workers: int, cores: int | None = None) -> int:
+    """Engine threads per worker so that ``workers`` x threads <= ``cores`` (default: this machine's); >= 1."""
+    return max(1, (cores or available_cores()) // max(workers, 1))
+
+
+def default_cache_root() -> Path:
+    """Root of the per-worker cache slots: ``$VPPSIM_WORKER_CACHE``, else the user cache directory."""
+    if os.environ.get(WORKER_CACHE_VARIABLE):
+        return Path(os.environ[WORKER_CACHE_VARIABLE])
+    user_cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return user_cache / "vppsim" / "numba-workers"
+
+
+def claim_cache_slot(cache_root: Path | str) -> Path:
+    """The cache directory of this process: the lowest free slot under ``cache_root``, held until exit.
+
+    Calling it again in the same process returns the same slot (a Dask plugin may be set up twice).
+    """
+    global _claimed_slot
+    if _claimed_slot is not None:
+        return _claimed_slot[0]
+    cache_root = Path(cache_root)
+    cache_root.mkdir(parents=True, exist_ok=True)
+    for index in itertools.count():
+        lock_file = open(cache_root / f"slot-{index}.lock", "a", encoding="utf-8")
+        try:
+            fcntl.flock(lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock_file.close()
+            continue
+        slot = cache_root / f"slot-{index}"
+        slot.mkdir(exist_ok=True)
+        _claimed_slot = (slot, lock_file)
+        return slot
+    raise AssertionError("itertools.count() does not end")
+
+
+def use_numba_settings(threads: int, cache_directory: Path) -> None:
+    """Point Numba at ``cache_directory`` with ``threads`` threads, also when numba is already imported.
+
+    A Numba cache locator is chosen when a function is decorated, so this must run before the engine modules
+    are imported; the thread count must be set before Numba's threads start (the first parallel call).
+    """
+    os.environ["NUMBA_CACHE_DIR"] = str(cache_directory)
+    os.environ["NUMBA_NUM_THREADS"] = str(threads)
+    if "numba" in sys.modules:
+        from numba.core import config
+
+        config.reload_config()
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to SIGKILL this process when its parent dies, so a killed sweep driver leaves no worker
+    running on: the runs it held become stale (dead pid) and the next sweep runs them again. Elsewhere a
+    worker outliving its driver finishes its current run, then finds its task queue closed and exits."""
+    if not sys.platform.startswith("linux"):
+        return
+    library = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+    library.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() == 1:
+        # The parent died before prctl took effect: nothing would deliver the signal any more.
+        os._exit(1)
+
+
+def prepare_worker_process(threads: int, cache_root: str, die_with_parent: bool = True) -> None:
+    """Initializer of a local sweep worker: thread budget, private Numba cache slot, lifetime tied to the driver."""
+    if die_with_parent:
+        _die_with_parent()
+    use_numba_settings(threads, claim_cache_slot(cache_root))
+
+
+def worker_settings() -> dict[str, Any]:
+    """What a worker process runs with (for tests and ``--dry-run`` diagnostics): pid, cache slot, threads."""
+    from numba.core import config
+
+    return {
+        "pid": os.getpid(),
+        "cache_directory": config.CACHE_DIR,
+        "numba_threads": config.NUMBA_NUM_THREADS,
+        "slot": str(_claimed_slot[0]) if _claimed_slot else None,
+    }
