@@ -93,6 +93,8 @@ class Simulation:
         )
         self._energy_offset = 0.0
         self._energy_offset = -self._stored_energy()
+        # Contacts present at t = 0 are first evaluated by step 0; their energy is booked then (see advance).
+        self._initial_elastic_pending = True
 
     # -- configuration -------------------------------------------------------------------------------
     @property
@@ -137,10 +139,15 @@ class Simulation:
                 drive_time_origin=c.drive_time_origin,
                 membrane_height=c.membrane_height,
             )
+            first_step = self._initial_elastic_pending
             steps, status, max_overlap = advance(
                 self.bodies, self.materials, self.pairs, self.links, self.centres, self.walls, self.params,
-                controls, n_steps - done, self.max_overlap_ratio,
+                controls, 1 if first_step else n_steps - done, self.max_overlap_ratio,
             )
+            if first_step:
+                # the energy of the overlaps the scene starts with belongs to the initial stored energy
+                self._energy_offset -= self.elastic_energy()
+                self._initial_elastic_pending = False
             done += steps
             self.steps += steps
             self.time += steps * self.params.time_step
