@@ -78,8 +78,9 @@ def sweep(
     retries: Annotated[
         int, typer.Option("--retries", min=0, help="Extra attempts of a run that raised or lost its worker.")
     ] = 0,
-    results: Annotated[Path, typer.Option("--results", help="Results root: runs go to RESULTS/<study>/<run-id>/.")]
-    = Path("results"),
+    out: Annotated[Path, typer.Option("--out", help="Results root; the runs go to OUT/<study>/<run-id>/.")] = Path(
+        "results"
+    ),
     backend: Annotated[
         str | None, typer.Option("--backend", help="Engine backend of every run (default: the study's).",
                                  show_default=False)
@@ -110,7 +111,7 @@ def sweep(
         scheduler=scheduler,
         scheduler_file=scheduler_file,
         retries=retries,
-        results_root=results,
+        results_root=out,
         dry_run=dry_run,
         force=force,
         combine=combine.value if combine is not None else None,

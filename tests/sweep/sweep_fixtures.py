@@ -1,0 +1,96 @@
+"""Shared pieces of the sweep tests: the tiny study, and run directories in a chosen state made by the store's
+own RunWriter (as the pipeline makes them)."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+from vppsim import __version__
+from vppsim.spec.load import dump_spec, spec_hash
+from vppsim.store.runs import RunWriter
+
+REPOSITORY = Path(__file__).resolve().parents[2]
+QUICK_STUDY = REPOSITORY / "studies" / "quick.yaml"
+SWEEP_STUDY = REPOSITORY / "studies" / "sweep_underpressure.yaml"
+
+#: studies/quick.yaml shrunk until the whole protocol (fill, pressurise, 2 drive cycles) runs in about a
+#: second: a 4 mm x 12 mm envelope of 0.5 mm spheres (185 of them), 30 granules, a 50 Hz drive of 0.4 mm,
+#: short fill and hold. Every geometry value is set here, so changes to quick.yaml do not resize it.
+TINY_OVERRIDES = (
+    "geometry.envelope_radius=0.004",
+    "geometry.envelope_height=0.012",
+    "geometry.foil_sphere_radius=0.0005",
+    "geometry.foil_thickness=0.001",
+    "excitation.amplitude=0.0004",
+    "granules.count=30",
+    "stages.fill.quiet_time=0.005",
+    "stages.fill.max_time=0.03",
+    "loading.hold_max_time=0.01",
+    "excitation.frequency=50",
+    "excitation.cycles=2",
+)
+
+#: An underpressure axis [Pa] over which every tiny run completes the protocol.
+UNDERPRESSURE_AXIS = "loading.underpressure=20e3,40e3,60e3,80e3"
+
+_SYNTHETIC_MODULE = "vppsim_tests_synthetic"
+
+#: Run in a child process: opens a run directory for the spec on stdin, then dies without finishing it.
+_DIE_WHILE_RUNNING = """
+import os, sys
+sys.path.insert(0, {directory!r})
+from sweep_fixtures import open_writer
+from vppsim.spec.load import load_spec_text
+open_writer({results_root!r}, load_spec_text(sys.stdin.read()))
+os._exit(0)
+"""
+
+
+def synthetic_module():
+    """tests/store/synthetic.py (loaded by path, shared with the other test folders)."""
+    if _SYNTHETIC_MODULE not in sys.modules:
+        path = REPOSITORY / "tests" / "store" / "synthetic.py"
+        spec = importlib.util.spec_from_file_location(_SYNTHETIC_MODULE, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[_SYNTHETIC_MODULE] = module
+        spec.loader.exec_module(module)
+    return sys.modules[_SYNTHETIC_MODULE]
+
+
+def open_writer(results_root: Path | str, spec) -> RunWriter:
+    """A RunWriter for ``spec``'s run, created with the pipeline's arguments (so the run-ids agree)."""
+    return RunWriter.create(
+        results_root,
+        spec.name,
+        spec_yaml=dump_spec(spec),
+        spec_hash=spec_hash(spec),
+        seed=spec.numerics.seed,
+        backend=spec.backend.name,
+        engine_version=__version__,
+    )
+
+
+def write_run(results_root: Path, spec, state: str) -> Path:
+    """Create ``spec``'s run directory in ``state`` and return it: 'done' or 'failed' (a synthetic result or a
+    failure), 'running' (held by this live process), 'stale' (held by a process that died before finishing)."""
+    if state == "stale":
+        script = _DIE_WHILE_RUNNING.format(directory=str(Path(__file__).parent), results_root=str(results_root))
+        subprocess.run([sys.executable, "-c", script], input=dump_spec(spec), text=True, check=True)
+        return Path(results_root) / spec.name / _run_id(spec)
+    writer = open_writer(results_root, spec)
+    if state == "done":
+        writer.finish(synthetic_module().synthetic_run_result(spec.loading.underpressure, cycles=3))
+    elif state == "failed":
+        writer.fail("RuntimeError: failed on purpose")
+    elif state != "running":
+        raise ValueError(f"unknown run state {state}")
+    return writer.directory
+
+
+def _run_id(spec) -> str:
+    from vppsim.pipeline import run_identifier
+
+    return run_identifier(spec)
