@@ -21,7 +21,7 @@ $(TEST_STAMP): pyproject.toml | $(BIN)/python
 	touch $@ $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/vppsim run $(STUDY)
+	$(BIN)/vppsim run $(STUDY) --report
 
 test: $(TEST_STAMP)
 	$(BIN)/python -m pytest -m "not slow" -n 2 --dist loadgroup

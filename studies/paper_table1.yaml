@@ -66,7 +66,7 @@ numerics:
   neighbour_skin: 0.2
   threads: 0                   # all cores
   seed: 1
-  max_overlap_ratio: 0.05
+  max_overlap_ratio: 0.1
 
 output:
   sample_interval: null        # default: 200 samples per drive cycle

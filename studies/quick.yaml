@@ -1,7 +1,7 @@
 # yaml-language-server: $schema=vppsim.schema.json
 #
 # A reduced damper that runs the whole protocol (fill, pressurise, 5 drive cycles) in about a minute on two
-# cores: a smaller, coarser envelope (n_kfc = 37, n_kfh = 20: about 500 foil spheres) and the paper's
+# cores: a smaller, coarser envelope (n_kfc = 47, n_kfh = 25: about 800 foil spheres) and the paper's
 # granules (a few hundred). Everything not written here is Table 1 / the defaults (see paper_table1.yaml).
 name: quick
 description: Reduced scene for smoke runs and tests, the whole protocol in about a minute.
@@ -9,11 +9,12 @@ description: Reduced scene for smoke runs and tests, the whole protocol in about
 geometry:
   envelope_radius: 0.006       # [m]. Paper: 0.01
   envelope_height: 0.02        # [m]. Paper: 0.05
-  foil_sphere_radius: 0.0005   # r_kf [m]. Paper: 0.00025; granules (r = 0.001) still cannot pass the net
-  foil_thickness: 0.001        # t_f = 2 r_kf, so Eq 1 holds
+  foil_sphere_radius: 0.0004   # r_kf [m]. Paper: 0.00025. r_kg/r_kf = 2.5: at 2 granules squeeze through the net
+  foil_thickness: 0.0008       # t_f = 2 r_kf, so Eq 1 holds
 
 granules:
   radius: 0.001                # r_kg [m], Table 1
 
 excitation:
+  amplitude: 0.0004            # [m], 2 % of the height as in paper_table1 (1 mm of 50 mm)
   cycles: 5                    # paper: 15

@@ -7,13 +7,14 @@ description: Quick-sized scene swept over the underpressure, 0.01 MPa to 0.09 MP
 geometry:
   envelope_radius: 0.006
   envelope_height: 0.02
-  foil_sphere_radius: 0.0005
-  foil_thickness: 0.001
+  foil_sphere_radius: 0.0004
+  foil_thickness: 0.0008
 
 granules:
   radius: 0.001
 
 excitation:
+  amplitude: 0.0004
   cycles: 5
 
 sweep:

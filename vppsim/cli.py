@@ -155,6 +155,127 @@ def schema(
         typer.echo(f"wrote {out}", err=True)
 
 
+RUN_FAILED_EXIT_CODE = 3
+
+
+@app.command()
+def run(
+    study: StudyArgument,
+    overrides: OverridesArgument = None,
+    out: Annotated[Path, typer.Option("--out", help="Results root; the run goes to OUT/<study>/<run-id>/.")] = Path(
+        "results"
+    ),
+    backend: Annotated[
+        str | None, typer.Option("--backend", help="Backend to use instead of the study's backend.name.")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Run again even if this exact run is finished.")] = False,
+    report: Annotated[bool, typer.Option("--report/--no-report", help="Write the run's report next to it.")] = False,
+    progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar per stage.")] = True,
+) -> None:
+    """Run a study through all stages (fill, pressurise, oscillate) and store run.nc with its metrics.
+
+    An identical request (same effective spec, backend and engine version) reuses the finished run; a run
+    stopped by the runtime guard keeps its partial run.nc (marked incomplete) and exits with code 3.
+    """
+    from vppsim.pipeline import run_study
+    from vppsim.progress import RichStageProgress
+    from vppsim.spec.load import load_spec
+
+    spec = load_spec(study, overrides or ())
+    if progress:
+        with RichStageProgress() as bar:
+            outcome = run_study(spec, results_root=out, backend_name=backend, force=force, progress=bar)
+    else:
+        outcome = run_study(spec, results_root=out, backend_name=backend, force=force)
+    state = "reused finished run" if outcome.reused else ("finished" if outcome.completed else "FAILED")
+    typer.echo(f"{state}: {outcome.directory}")
+    if not outcome.completed:
+        typer.echo(f"error: {outcome.failure}", err=True)
+        typer.echo("The partial result is kept in run.nc (completed = 0).", err=True)
+        raise typer.Exit(RUN_FAILED_EXIT_CODE)
+    _print_metrics(outcome.directory)
+    if report:
+        _report([outcome.directory], outcome.directory / "report")
+
+
+def _print_metrics(run_directory: Path) -> None:
+    from vppsim.analysis import metrics_for_file
+
+    summary = metrics_for_file(run_directory)
+    label = "steady cycles" if summary.get("steady_state_reached") else "last cycles (no steady state)"
+    typer.echo(f"  {summary.get('cycles', 0)} cycles; {label} {summary.get('steady_cycles')}:")
+    for name in ("dissipated_energy", "peak_force", "secant_stiffness", "loss_factor"):
+        value = summary.get("steady", {}).get(name)
+        if value:
+            typer.echo(f"    {name:<18} {value['mean']:.4g} ± {value['std']:.2g} {value['units']}")
+
+
+def _report(paths: list[Path], out: Path) -> Path:
+    from vppsim.report import make_report
+
+    html = make_report(paths, out)
+    typer.echo(f"report: {html}")
+    return html
+
+
+@app.command()
+def report(
+    paths: Annotated[list[Path], typer.Argument(help="Run directories, run.nc files or directories holding runs.")],
+    out: Annotated[Path, typer.Option("--out", help="Directory for the figures, metrics.csv and report.html.")] = Path(
+        "results/report"
+    ),
+) -> None:
+    """Hysteresis loops (like the paper's Fig. 9), energy per cycle, trends over underpressure, energy ledger."""
+    _report(paths, out)
+
+
+@app.command()
+def metrics(
+    path: Annotated[Path, typer.Argument(help="A run directory, run.nc, or a measured loop CSV (time, displacement, force).")],
+    frequency: Annotated[
+        float | None, typer.Option("--frequency", help="Drive frequency [Hz] (default: from the run or estimated).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the metrics as JSON.")] = False,
+) -> None:
+    """Loop metrics per cycle and at steady state: dissipated energy, peak force, secant stiffness, loss factor."""
+    from vppsim.analysis import metrics_for_file
+
+    summary = metrics_for_file(path, frequency=frequency)
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+        return
+    for key, value in summary.items():
+        typer.echo(f"{key}: {value}")
+
+
+@app.command("ls")
+def list_results(
+    root: Annotated[Path, typer.Argument(help="Results directory to list.")] = Path("results"),
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """List runs with their status, the parameters that differ between them, and key metrics."""
+    from vppsim.analysis import list_runs
+
+    listings = [listing.as_dict() for listing in list_runs(root)]
+    if as_json:
+        typer.echo(json.dumps(listings, indent=2, default=_json_ready))
+        return
+    for item in listings:
+        typer.echo("  ".join(f"{key}={value}" for key, value in item.items()))
+
+
+@app.command()
+def backends() -> None:
+    """List the simulation backends and whether each is usable on this machine."""
+    from vppsim.engine.registry import backend_names, get_backend
+
+    for name in backend_names():
+        backend = get_backend(name, require_available=False)
+        missing = backend.availability()
+        typer.echo(f"{name:<8} {'available' if missing is None else 'unavailable: ' + missing}")
+        typer.echo(f"         {backend.capabilities().notes}")
+
+
 def main() -> None:
     """Console entry point of ``vppsim``."""
     app(prog_name="vppsim")

@@ -5,7 +5,10 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import xarray as xr
+
 from vppsim import __version__
+from vppsim.analysis.loops import LoopDataError, add_cycle_metrics
 from vppsim.engine.backend import StageProgress
 from vppsim.engine.registry import get_backend
 from vppsim.scene.build import build_protocol, build_scene
@@ -22,6 +25,15 @@ class RunOutcome:
     reused: bool
     completed: bool
     failure: str = ""
+
+
+def _with_cycle_metrics(dataset: xr.Dataset) -> xr.Dataset:
+    """The run dataset with its per-cycle loop metrics (on a ``cycle`` dimension), when it has cycles."""
+    try:
+        return add_cycle_metrics(dataset)
+    except LoopDataError as error:
+        dataset.attrs["cycle_metrics"] = f"not computed: {error}"
+        return dataset
 
 
 def run_identifier(spec: StudySpec, backend_name: str | None = None) -> str:
@@ -59,5 +71,5 @@ def run_study(
         force=force,
     ) as writer:
         result = backend.run(scene, protocol, progress=progress, checkpoint=writer.checkpoint)
-        writer.finish(result)
+        writer.finish(result, enrich=_with_cycle_metrics)
     return RunOutcome(writer.directory, reused=False, completed=result.completed, failure=result.failure)

@@ -70,7 +70,8 @@ def test_show_applies_overrides():
 def test_quick_study_stays_small():
     derived = json.loads(runner.invoke(app, ["show", str(STUDIES / "quick.yaml"), "--json"]).stdout)["derived"]
 
-    assert derived["foil_particles"] + derived["granules_seeded"] < 1000
+    # seeded granules over-fill by 30 %; the excess is removed after filling
+    assert derived["foil_particles"] + derived["granules_seeded"] < 1200
 
 
 def test_show_prints_a_readable_table():

@@ -98,7 +98,7 @@ def test_quick_study_is_the_reduced_scene():
 
     geometry = spec.geometry
     assert (geometry.envelope_radius, geometry.envelope_height) == (0.006, 0.02)
-    assert (geometry.foil_sphere_radius, geometry.foil_thickness) == (0.0005, 0.001)
+    assert (geometry.foil_sphere_radius, geometry.foil_thickness) == (0.0004, 0.0008)
     assert (spec.granules.radius, spec.excitation.cycles) == (0.001, 5)
 
 

@@ -180,7 +180,13 @@ class NumericsSpec(_Section):
     threads: int = Field(0, ge=0, description="Engine threads (0 = all cores).")
     seed: int = Field(1, ge=0, description="Seed of the granule placement.")
     max_overlap_ratio: float = Field(
-        0.05, gt=0, lt=1, description="Runtime guard: stop when an overlap exceeds this fraction of the smaller radius."
+        0.1,
+        gt=0,
+        lt=1,
+        description=(
+            "Runtime guard: stop when an overlap exceeds this fraction of the smaller radius. The soft foil spheres "
+            "(E_kf) pressed by the driven rings reach a few per cent in sound runs; a diverging run passes 10 %."
+        ),
     )
 
 

@@ -23,6 +23,7 @@ import socket
 import tempfile
 import time as _time
 from pathlib import Path
+from collections.abc import Callable
 from types import TracebackType
 from typing import Any
 
@@ -344,10 +345,17 @@ class RunWriter:
         self._beat()
         return self.run_path
 
-    def finish(self, result: RunResult) -> Path:
+    def finish(self, result: RunResult, enrich: Callable[[xr.Dataset], xr.Dataset] | None = None) -> Path:
         """Write the final run.nc. A completed result gets status done and the DONE marker; one stopped by the
-        runtime guard (``completed`` False) gets status failed with its ``failure``, and no DONE marker."""
-        write_netcdf_atomic(self._dataset(result), self.run_path)
+        runtime guard (``completed`` False) gets status failed with its ``failure``, and no DONE marker.
+
+        ``enrich`` (e.g. the analysis' cycle metrics) may add variables to a completed run's dataset before it
+        is written, so the metrics land in the same atomic write as the histories.
+        """
+        dataset = self._dataset(result)
+        if enrich is not None and result.completed:
+            dataset = enrich(dataset)
+        write_netcdf_atomic(dataset, self.run_path)
         self.finished = True
         if result.completed:
             self._write_status(RunState.DONE, **self._progress(result))

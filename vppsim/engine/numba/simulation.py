@@ -85,6 +85,7 @@ class Simulation:
         self.controls = StageControls(gravity_z=float(scene.gravity[2]))
         self.time = 0.0
         self.steps = 0
+        self.particle_steps = 0
         self.neighbour_builds = 0
         self.pairs = empty_pairs(scene.n_particles)
         self._needs_rebuild = True
@@ -150,6 +151,7 @@ class Simulation:
                 self._initial_elastic_pending = False
             done += steps
             self.steps += steps
+            self.particle_steps += steps * self.bodies.radius.shape[0]
             self.time += steps * self.params.time_step
             c.pressure = self._ramped_pressure(c, steps)
             if status == REBUILD_NEIGHBOURS:

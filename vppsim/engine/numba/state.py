@@ -105,7 +105,7 @@ class Walls(NamedTuple):
     force_on_particle: np.ndarray  # (N, W+1, 3) output
     penetration: np.ndarray  # (N, W+1) output (<= 0 when not touching)
     elastic_energy: np.ndarray  # (N, W+1) output
-    cylinder: np.ndarray  # (4,) radius, E, poisson, tan friction (radius 0 = none)
+    cylinder: np.ndarray  # (5,) radius, E, poisson, tan friction, granules-only flag (1 = fill tube)
 
 
 class Params(NamedTuple):
@@ -239,10 +239,10 @@ def make_walls(scene: Scene) -> Walls:
     n = scene.n_particles
     planes = scene.planes
     w = len(planes)
-    cylinder = np.zeros(4)
+    cylinder = np.zeros(5)
     if scene.cylinder is not None:
         cyl = scene.cylinder
-        cylinder[:] = (cyl.radius, cyl.young_modulus, cyl.poisson_ratio, np.tan(cyl.friction_angle))
+        cylinder[:] = (cyl.radius, cyl.young_modulus, cyl.poisson_ratio, np.tan(cyl.friction_angle), 0.0)
     return Walls(
         point=np.array([p.point for p in planes], dtype=np.float64).reshape(w, 3),
         normal=np.array([p.normal for p in planes], dtype=np.float64).reshape(w, 3),

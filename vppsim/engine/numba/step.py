@@ -24,6 +24,8 @@ FINISHED = 0
 REBUILD_NEIGHBOURS = 1
 OVERLAP_GUARD = 2
 
+DRIVEN = 2  # Motion.DRIVEN
+
 
 @functools.lru_cache(maxsize=None)
 def build_advance(effects: EffectSet, parallel: bool = True):
@@ -84,6 +86,12 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                 controls.gravity_z, drive_velocity, controls.membrane_height,
             )
             max_overlap = max(max_overlap, wall_overlap)
+            if DRIVE:
+                plate_points = walls.point
+                plate_motion = walls.motion
+                for w in range(plate_points.shape[0]):
+                    if plate_motion[w] == DRIVEN:
+                        plate_points[w, 2] += drive_velocity * dt
             if max_overlap > max_overlap_ratio:
                 return step + 1, OVERLAP_GUARD, max_overlap
             if shift_sq > half_skin_sq:

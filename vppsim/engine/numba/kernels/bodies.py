@@ -206,7 +206,7 @@ def make_body_kernel(
                         tan_wall = wall_tan[w]
                         wall_vz = drive_velocity if (DRIVE and wall_motion[w] == DRIVEN) else 0.0
                     else:
-                        if not CYLINDER:
+                        if not CYLINDER or (cyl[4] != 0.0 and kind[a] != GRANULE):
                             continue
                         rxy = math.sqrt(position[a, 0] ** 2 + position[a, 1] ** 2)
                         gap = cyl[0] - rxy

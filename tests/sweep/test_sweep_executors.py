@@ -1,0 +1,106 @@
+"""Executors with trivial tasks: values, retries, failures that do not stop the rest, dead worker processes,
+worker preparation (thread budget, private Numba cache slots) — on local processes and a real Dask cluster."""
+
+from __future__ import annotations
+
+import pytest
+import sweep_tasks
+
+from vppsim.sweep.executors import DaskExecutor, LocalProcessExecutor
+from vppsim.sweep.workers import available_cores
+
+
+@pytest.fixture
+def local_executor(tmp_path):
+    with LocalProcessExecutor(2, threads_per_worker=1, cache_root=tmp_path / "cache") as executor:
+        yield executor
+
+
+@pytest.fixture(scope="module")
+def dask_cache_root(tmp_path_factory):
+    """One cache root for the module: a Dask worker process keeps the slot it claimed first for its life."""
+    return tmp_path_factory.mktemp("dask-cache")
+
+
+@pytest.fixture
+def dask_executor(dask_cluster, dask_cache_root):
+    from distributed import Client
+
+    with DaskExecutor(Client(dask_cluster), cache_root=dask_cache_root) as executor:
+        yield executor
+
+
+@pytest.fixture(params=["local", "dask"])
+def executor(request):
+    return request.getfixturevalue(f"{request.param}_executor")
+
+
+def test_every_task_returns_once(executor):
+    reported = []
+    outcomes = executor.run(sweep_tasks.square, {str(n): n for n in range(6)}, on_outcome=reported.append)
+    assert {key: outcome.value for key, outcome in outcomes.items()} == {str(n): n * n for n in range(6)}
+    assert all(outcome.succeeded and outcome.attempts == 1 for outcome in outcomes.values())
+    assert sorted(outcome.key for outcome in reported) == sorted(outcomes)
+
+
+def test_a_failure_does_not_stop_the_others(executor):
+    outcomes = executor.run(sweep_tasks.fail_on_odd, {str(n): n for n in range(5)}, retries=1)
+    assert {key for key, outcome in outcomes.items() if outcome.succeeded} == {"0", "2", "4"}
+    for key in ("1", "3"):
+        assert outcomes[key].attempts == 2
+        assert outcomes[key].error == f"ValueError: {key} is odd"
+        assert "fail_on_odd" in outcomes[key].details
+
+
+def test_retries_until_success(executor, tmp_path):
+    arguments = {"twice": (str(tmp_path / "twice"), 2), "never": (str(tmp_path / "never"), 0)}
+    outcomes = executor.run(sweep_tasks.flaky, arguments, retries=2)
+    assert outcomes["twice"].succeeded and outcomes["twice"].value == 3 and outcomes["twice"].attempts == 3
+    assert outcomes["never"].value == 1 and outcomes["never"].attempts == 1
+
+
+def test_retries_exhausted_reports_the_last_error(executor, tmp_path):
+    outcome = executor.run(sweep_tasks.flaky, {"k": (str(tmp_path / "k"), 5)}, retries=1)["k"]
+    assert not outcome.succeeded
+    assert outcome.attempts == 2
+    assert outcome.error == "RuntimeError: call 2 fails on purpose"
+
+
+def test_local_worker_death_is_a_failed_attempt_and_the_rest_go_on(local_executor, tmp_path):
+    arguments = {"dies": str(tmp_path / "marker"), **{str(n): n for n in range(4)}}
+    tasks = {"dies": sweep_tasks.die_once}
+
+    outcomes = local_executor.run(
+        _dispatch, {key: (tasks.get(key, sweep_tasks.square), value) for key, value in arguments.items()}, retries=1
+    )
+    assert outcomes["dies"].succeeded and outcomes["dies"].attempts == 2
+    assert all(outcomes[str(n)].value == n * n for n in range(4))
+
+
+def test_local_worker_death_without_retries_fails_only_that_task(local_executor, tmp_path):
+    outcomes = local_executor.run(sweep_tasks.die_once, {"dies": str(tmp_path / "marker")})
+    assert outcomes["dies"].error == "its worker process died (killed, or crashed) while running it"
+    assert local_executor.run(sweep_tasks.square, {"after": 3})["after"].value == 9
+
+
+def test_local_workers_get_private_cache_slots_and_their_thread_share(local_executor, tmp_path):
+    outcomes = local_executor.run(sweep_tasks.worker_settings, {"a": None, "b": None})
+    settings = [outcome.value for outcome in outcomes.values()]
+    assert {setting["slot"] for setting in settings} == {str(tmp_path / "cache" / f"slot-{n}") for n in (0, 1)}
+    assert all(setting["cache_directory"] == setting["slot"] for setting in settings)
+    assert all(setting["numba_threads"] == 1 for setting in settings)
+    assert settings[0]["pid"] != settings[1]["pid"]
+
+
+def test_dask_workers_get_private_cache_slots_and_their_thread_share(dask_executor, dask_cache_root):
+    outcomes = dask_executor.run(sweep_tasks.worker_settings, {"a": None, "b": None})
+    settings = [outcome.value for outcome in outcomes.values()]
+    assert {setting["slot"] for setting in settings} == {str(dask_cache_root / f"slot-{n}") for n in (0, 1)}
+    assert all(setting["cache_directory"] == setting["slot"] for setting in settings)
+    cores = dask_executor.client.run(available_cores)
+    assert all(setting["numba_threads"] == max(1, min(cores.values()) // 2) for setting in settings)
+
+
+def _dispatch(task_and_argument):
+    task, argument = task_and_argument
+    return task(argument)

@@ -1,0 +1,852 @@
+"""The Yade side of vppsim's 'yade' backend: runs one Scene through the Protocol inside Yade.
+
+Executed by ``yade -n -x`` (Yade's own Python, not vppsim's environment: this file imports only numpy and
+Yade). The work directory in ``$VPPSIM_YADE_WORKDIR`` holds the inputs written by
+:mod:`vppsim.engine.yade.backend`:
+
+* ``scene.npz``: the Scene's arrays (SI units, particle order of the Scene; Yade body id = Scene index);
+* ``run.json``: protocol, time step, link law, effects, mode (``run`` or ``bench``).
+
+and receives the outputs: ``histories.npz`` (time, stage codes, one array per history name) and
+``summary.json`` (attributes, stage records, completion), or ``bench.json`` in bench mode.
+
+The physics reproduces vppsim's Numba engine on Yade's own engines:
+
+* granules and foil spheres: ``FrictMat`` spheres with the Scene's masses and inertias set explicitly;
+  contacts by ``Ig2_Sphere_Sphere_ScGeom6D`` + ``Ip2_FrictMat_FrictMat_FrictPhys`` +
+  ``Law2_ScGeom_FrictPhys_CundallStrack`` (Yade's linear Cundall-Strack law);
+* foil links: a ``CohFrictPhys`` put on each linked pair (``Law2_ScGeom6D_CohFrictPhys_CohesionMoment``) with
+  k_n, k_s of the link law, unbreakable (infinite adhesion), rest length through ``unp``; the α of Eq 6 by
+  switching k_n every step for the links that change between tension and compression; bending springs with
+  the incremental moment law (k_r, no twist spring, no rolling plasticity);
+* plates: axis-aligned ``utils.wall`` bodies (Yade uses the sphere radius on both sides of a wall contact);
+* the one-way fill membrane: frictionless, so its force is a normal spring k_n (z + r - h) on the granules
+  that have fully passed below it, applied from Python (Yade has no one-way wall);
+* pressure (Eqs 3-5): F_j = -p A_j on the centre spheres, recomputed every step from current positions;
+* drive: driven spheres and the top plate get the velocity that lands them on A sin(ω t) exactly each step.
+
+Engine order of one step (the Numba engine's order, so both see the same state):
+ForceResetter, collider, ``before_interactions`` (positions, plate velocity, Eq 6 stiffness switch),
+InteractionLoop, ``after_interactions`` (pressure, membrane, drive reaction and works), the driven spheres'
+velocity, NewtonIntegrator (leapfrog with Cundall local damping, gravity damped as well).
+"""
+
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+from yade import (
+    O,
+    Bo1_Facet_Aabb,
+    Bo1_Sphere_Aabb,
+    Bo1_Wall_Aabb,
+    CohFrictPhys,
+    ForceResetter,
+    FrictMat,
+    Ig2_Facet_Sphere_ScGeom,
+    Ig2_Sphere_Sphere_ScGeom6D,
+    Ig2_Wall_Sphere_ScGeom,
+    InsertionSortCollider,
+    InteractionLoop,
+    Ip2_FrictMat_FrictMat_FrictPhys,
+    Law2_ScGeom6D_CohFrictPhys_CohesionMoment,
+    Law2_ScGeom_FrictPhys_CundallStrack,
+    NewtonIntegrator,
+    PyRunner,
+    TranslationEngine,
+    Vector3,
+    geom,
+    utils,
+)
+from yade.config import version
+
+# Particle kinds, motions and wall roles: the integer codes of vppsim.scene.scene.
+GRANULE, FOIL, FOIL_CENTRE = 0, 1, 2
+FREE, FIXED, DRIVEN = 0, 1, 2
+BOTTOM_PLATE, TOP_PLATE, FILL_MEMBRANE = 0, 1, 2
+STAGE_CODES = {"build": 0, "fill": 1, "pressurise": 2, "oscillate": 3}
+HISTORY_NAMES = (
+    "displacement",
+    "force",
+    "underpressure",
+    "envelope_volume",
+    "contacts",
+    "max_overlap_ratio",
+    "escaped_granules",
+    "kinetic_energy",
+    "elastic_energy",
+    "friction_dissipation",
+    "damping_dissipation",
+    "gravity_work",
+    "pressure_work",
+    "drive_work",
+    "energy_residual",
+)
+#: Collision masks: spheres that share KINEMATIC_MASK (fixed or driven ones) are not paired by the collider.
+FREE_MASK, KINEMATIC_MASK = 0b01, 0b10
+#: Bond adhesion large enough that a link never yields in tension or shear (the links are unbreakable).
+UNBREAKABLE = 1.0e300
+
+
+class RunStopped(Exception):
+    """The runtime guard stopped the run (overlap too large or non-finite state)."""
+
+
+def linear_stiffness(young_a, radius_a, ratio_a, young_b, radius_b, ratio_b):
+    """Yade FrictPhys stiffnesses (k_n, k_s) [N/m]; broadcasts over numpy arrays."""
+    stiff_a = young_a * radius_a
+    stiff_b = young_b * radius_b
+    shear_a = ratio_a * stiff_a
+    shear_b = ratio_b * stiff_b
+    return 2.0 * stiff_a * stiff_b / (stiff_a + stiff_b), 2.0 * shear_a * shear_b / (shear_a + shear_b)
+
+
+class YadeScene:
+    """Builds the Yade bodies of the Scene and keeps the index maps between Yade ids and array rows."""
+
+    def __init__(self, arrays, config):
+        self.config = config
+        self.effects = config["effects"]
+        self.positions0 = arrays["positions"]
+        self.radius = arrays["radii"].astype(float)
+        self.mass = arrays["masses"].astype(float)
+        self.kind = arrays["kind"].astype(int)
+        self.motion = arrays["motion"].astype(int)
+        self.material = arrays["material"].astype(int)
+        self.young = arrays["material_young_modulus"]
+        self.ratio = arrays["material_poisson_ratio"]
+        self.friction = arrays["material_friction_angle"]
+        self.n_particles = self.radius.shape[0]
+        self.n_foil = int(np.count_nonzero(self.kind != GRANULE))
+        self.links = arrays["links"].astype(int)
+        self.link_rest = arrays["link_rest_length"].astype(float)
+        self.centres = arrays["centres"].astype(int)
+        self.centre_neighbours = arrays["centre_neighbours"].astype(int)
+        self.planes = config["planes"]
+        self.wall_materials = []
+        self.wall_ids = {}  # plane index -> Yade body id (while the wall exists)
+        self.alive = np.ones(self.n_particles, dtype=bool)
+        self.entered = np.zeros(self.n_particles, dtype=bool)
+        self._build_spheres(arrays)
+        if self.effects["foil_links"] and self.links.shape[0]:
+            self._build_links()
+        self.refresh_ids()
+
+    # -- construction ----------------------------------------------------------------------------------
+    def _build_spheres(self, arrays):
+        materials = [
+            O.materials.append(
+                FrictMat(young=float(e), poisson=float(nu), frictionAngle=float(phi), density=1.0)
+            )
+            for e, nu, phi in zip(self.young, self.ratio, self.friction)
+        ]
+        velocities = arrays["velocities"]
+        bodies = []
+        for i in range(self.n_particles):
+            body = utils.sphere(
+                tuple(float(c) for c in self.positions0[i]), float(self.radius[i]), material=materials[self.material[i]]
+            )
+            body.state.mass = float(self.mass[i])
+            inertia = 0.4 * float(self.mass[i]) * float(self.radius[i]) ** 2
+            body.state.inertia = Vector3(inertia, inertia, inertia)
+            if self.motion[i] == FREE:
+                body.state.vel = Vector3(*(float(c) for c in velocities[i]))
+            else:
+                body.state.blockedDOFs = "xyzXYZ"
+                # two kinematic spheres get no contact (their motion is prescribed; the Numba engine skips them)
+                body.mask = FREE_MASK | KINEMATIC_MASK
+            bodies.append(body)
+        ids = O.bodies.append(bodies)
+        if list(ids) != list(range(self.n_particles)):
+            raise RuntimeError("Yade did not give the spheres the ids 0..N-1 of the Scene's particle order")
+        self.states = [O.bodies[i].state for i in range(self.n_particles)]
+        for plane in self.planes:
+            self.wall_materials.append(
+                O.materials.append(
+                    FrictMat(
+                        young=plane["young_modulus"],
+                        poisson=plane["poisson_ratio"],
+                        frictionAngle=plane["friction_angle"],
+                        density=1.0,
+                    )
+                )
+            )
+
+    def _build_links(self):
+        """One CohFrictPhys per foil link, with the link law's stiffnesses and the link's rest length."""
+        law = self.config["link_law"]
+        radius = self.radius
+        for (a, b), rest in zip(self.links, self.link_rest):
+            interaction = utils.createInteraction(int(a), int(b))
+            interaction.phys = CohFrictPhys(
+                kn=law["normal_stiffness"],
+                ks=law["shear_stiffness"],
+                kr=law["bending_stiffness"],
+                ktw=0.0,
+                momentRotationLaw=law["bending_stiffness"] > 0.0,
+                cohesionBroken=False,
+                fragile=False,
+                normalAdhesion=UNBREAKABLE,
+                shearAdhesion=UNBREAKABLE,
+                # Fn = kn (u_n - unp) with u_n = r_a + r_b - d: zero force at the link's rest length
+                unp=float(radius[a] + radius[b] - rest),
+                maxRollPl=-1.0,
+                maxTwistPl=-1.0,
+                tangensOfFrictionAngle=0.0,
+            )
+
+    def add_wall(self, index):
+        """Create the Yade wall of plane ``index`` (an axis-aligned plate); returns its body id."""
+        plane = self.planes[index]
+        axis = plane["axis"]
+        body = utils.wall(plane["point"][axis], axis=axis, sense=plane["sense"], material=self.wall_materials[index])
+        body_id = O.bodies.append(body)
+        self.wall_ids[index] = body_id
+        self.refresh_ids()
+        return body_id
+
+    def add_cylinder_facets(self, segments):
+        """Benchmark only: the rigid cylinder as a ring of facets (Yade has no inward-facing cylinder wall)."""
+        cylinder = self.config["cylinder"]
+        material = O.materials.append(
+            FrictMat(
+                young=cylinder["young_modulus"],
+                poisson=cylinder["poisson_ratio"],
+                frictionAngle=cylinder["friction_angle"],
+                density=1.0,
+            )
+        )
+        top = float(self.positions0[:, 2].max() + 2.0 * self.radius.max())
+        facets = geom.facetCylinder(
+            (0.0, 0.0, 0.5 * top), cylinder["radius"], top, segmentsNumber=segments, wallMask=4, material=material
+        )
+        O.bodies.append(facets)
+        self.refresh_ids()
+
+    def remove_granules(self, remove):
+        """Erase the granules where ``remove`` (N,) is True; returns how many went."""
+        for i in np.flatnonzero(remove & self.alive):
+            O.bodies.erase(int(i))
+        count = int(np.count_nonzero(remove & self.alive))
+        self.alive &= ~remove
+        self.refresh_ids()
+        return count
+
+    def refresh_ids(self):
+        """Rows of the bulk position read (``utils.coordsAndDisplacements`` lists bodies in id order)."""
+        self.body_ids = np.array([body.id for body in O.bodies], dtype=int)
+        self.row_of_id = np.full(self.body_ids.max() + 1, -1, dtype=int)
+        self.row_of_id[self.body_ids] = np.arange(self.body_ids.shape[0])
+        self.granule_ids = np.flatnonzero(self.alive & (self.kind == GRANULE))
+        self.free_ids = np.flatnonzero(self.alive & (self.motion == FREE))
+
+    # -- bulk reads ------------------------------------------------------------------------------------
+    def positions(self):
+        """(N, 3) positions of all particles [m] (rows of erased granules hold NaN)."""
+        rows = np.column_stack([utils.coordsAndDisplacements(axis)[0] for axis in range(3)])
+        out = np.full((self.n_particles, 3), np.nan)
+        alive = np.flatnonzero(self.alive)
+        out[alive] = rows[self.row_of_id[alive]]
+        return out
+
+    def velocities(self, ids):
+        """(len(ids), 3) velocities and angular velocities of the given particles."""
+        velocity = np.empty((len(ids), 3))
+        spin = np.empty((len(ids), 3))
+        for row, i in enumerate(ids):
+            state = self.states[i]
+            v = state.vel
+            w = state.angVel
+            velocity[row] = (v[0], v[1], v[2])
+            spin[row] = (w[0], w[1], w[2])
+        return velocity, spin
+
+
+class StepHooks:
+    """The Python parts of every step: loads Yade cannot apply itself, and the works they do."""
+
+    def __init__(self, scene, config):
+        self.scene = scene
+        self.config = config
+        self.dt = config["time_step"]
+        effects = config["effects"]
+        law = config["link_law"]
+        self.pressure_on = effects["pressure"] and scene.centres.shape[0] > 0
+        self.alpha = law["compression_factor"] if effects["foil_links"] else 1.0
+        self.switch_links = self.alpha != 1.0 and scene.links.shape[0] > 0
+        self.link_normal_stiffness = law["normal_stiffness"]
+        self.link_compressed = np.zeros(scene.links.shape[0], dtype=bool)
+        driven = np.flatnonzero(scene.motion == DRIVEN)
+        self.driven_ids = [int(i) for i in driven]
+        self.driven_centre = np.isin(scene.centres, driven)
+        # loads of the current stage
+        self.pressure = 0.0
+        self.pressure_target = 0.0
+        self.pressure_rate = 0.0
+        self.pressure_origin_iter = 0
+        self.pressure_start = 0.0
+        self.drive_amplitude = 0.0
+        self.drive_omega = 0.0
+        self.drive_origin_iter = None
+        self.drive_velocity = 0.0
+        self.membrane_height = None
+        self.membrane_stiffness = None
+        self.membrane_elastic = 0.0
+        self.membrane_contacts = 0
+        self.membrane_max_overlap = 0.0
+        # cumulative works (J)
+        self.pressure_work = 0.0
+        self.drive_work = 0.0
+        self._positions = None
+        self._centre_force = np.zeros((scene.centres.shape[0], 3))
+        self._centre_previous = None
+
+    # -- stage controls --------------------------------------------------------------------------------
+    def set_pressure_ramp(self, start, target, rate):
+        self.pressure_start = start
+        self.pressure_target = target
+        self.pressure_rate = rate
+        self.pressure_origin_iter = O.iter
+
+    def start_membrane(self, height):
+        """One-way membrane at ``height`` [m] (frictionless plane, normal -z, acting on entered granules)."""
+        index = next(k for k, plane in enumerate(self.config["planes"]) if plane["kind"] == FILL_MEMBRANE)
+        plane = self.config["planes"][index]
+        scene = self.scene
+        e = scene.young[scene.material]
+        nu = scene.ratio[scene.material]
+        # walls use the sphere radius on both sides (Yade's convention, the Numba engine's too)
+        self.membrane_stiffness, _ = linear_stiffness(
+            e, scene.radius, nu, plane["young_modulus"], scene.radius, plane["poisson_ratio"]
+        )
+        self.membrane_height = height
+
+    def stop_membrane(self):
+        self.membrane_height = None
+        self.membrane_elastic = 0.0
+        self.membrane_contacts = 0
+        self.membrane_max_overlap = 0.0
+
+    def start_drive(self, amplitude, omega):
+        self.drive_amplitude = amplitude
+        self.drive_omega = omega
+        self.drive_origin_iter = O.iter
+
+    def current_pressure(self):
+        """Pressure of the current step [Pa]: the linear ramp from the stage controls, capped at its target."""
+        p = self.pressure_start + self.pressure_rate * (O.iter - self.pressure_origin_iter) * self.dt
+        if self.pressure_rate > 0.0 and p > self.pressure_target:
+            p = self.pressure_target
+        elif self.pressure_rate < 0.0 and p < self.pressure_target:
+            p = self.pressure_target
+        return p
+
+    # -- the step --------------------------------------------------------------------------------------
+    def needs_positions(self):
+        return self.pressure_on or self.switch_links or self.membrane_height is not None
+
+    def before_interactions(self):
+        """Read positions, set the plate's velocity for this step, switch compressed links to α k_n (Eq 6)."""
+        self._positions = self.scene.positions() if self.needs_positions() else None
+        if self.drive_origin_iter is not None:
+            phase = (O.iter - self.drive_origin_iter) * self.dt
+            omega = self.drive_omega
+            # the exact increment of A sin(ω t) over this step, so the path is followed without drift
+            self.drive_velocity = (
+                self.drive_amplitude * (math.sin(omega * (phase + self.dt)) - math.sin(omega * phase)) / self.dt
+            )
+        else:
+            self.drive_velocity = 0.0
+        plate.velocity = self.drive_velocity
+        particle_drive.velocity = self.drive_velocity
+        if self.switch_links:
+            self._switch_link_stiffness()
+
+    def _switch_link_stiffness(self):
+        scene = self.scene
+        ends = self._positions[scene.links]
+        length = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+        compressed = scene.link_rest - length > 0.0
+        for q in np.flatnonzero(compressed != self.link_compressed):
+            a, b = scene.links[q]
+            stiffness = self.link_normal_stiffness * (self.alpha if compressed[q] else 1.0)
+            O.interactions[int(a), int(b)].phys.kn = stiffness
+        self.link_compressed = compressed
+
+    def after_interactions(self):
+        """Pressure forces, membrane forces, and the drive's reaction and work for this step."""
+        positions = self._positions
+        if self.pressure_on:
+            self._apply_pressure(positions)
+        if self.membrane_height is not None:
+            self._apply_membrane(positions)
+        if self.drive_origin_iter is not None:
+            self.drive_work += drive_reaction() * self.drive_velocity * self.dt
+
+    def _apply_pressure(self, positions):
+        scene = self.scene
+        centres = positions[scene.centres]
+        if self._centre_previous is not None:
+            # work of last step's pressure force over the displacement it produced
+            self.pressure_work += float(np.sum(self._centre_force * (centres - self._centre_previous)))
+        self._centre_previous = centres
+        self.pressure = self.current_pressure()
+        areas = tributary_areas(positions, scene.centres, scene.centre_neighbours)
+        self._centre_force = -self.pressure * areas  # Eq 5, oriented so an underpressure pushes inward
+        if self.pressure != 0.0:
+            for particle, force in zip(scene.centres, self._centre_force):
+                O.forces.addF(int(particle), Vector3(force[0], force[1], force[2]))
+
+    def _apply_membrane(self, positions):
+        scene = self.scene
+        granules = scene.granule_ids
+        top = positions[granules, 2] + scene.radius[granules]
+        newly = (~scene.entered[granules]) & (top <= self.membrane_height)
+        scene.entered[granules[newly]] = True
+        overlap = np.where(scene.entered[granules], top - self.membrane_height, 0.0)
+        touching = np.flatnonzero(overlap > 0.0)
+        stiffness = self.membrane_stiffness[granules]
+        self.membrane_elastic = float(np.sum(0.5 * stiffness[touching] * overlap[touching] ** 2))
+        self.membrane_contacts = int(touching.shape[0])
+        self.membrane_max_overlap = float(
+            np.max(overlap[touching] / scene.radius[granules[touching]], initial=0.0)
+        )
+        for row in touching:
+            O.forces.addF(int(granules[row]), Vector3(0.0, 0.0, -float(stiffness[row] * overlap[row])))
+
+
+def tributary_areas(positions, centres, neighbours):
+    """A_j of Eqs 3-4, (C, 3) m²: Σ_i (P_i - S_j) × (P_{(i+1) mod 4} - S_j)."""
+    arms = positions[neighbours] - positions[centres][:, None, :]
+    return np.cross(arms, np.roll(arms, -1, axis=1)).sum(axis=1)
+
+
+def drive_reaction():
+    """Force the drive applies along +z to hold the driven spheres and the top plate on their path [N]."""
+    total = 0.0
+    for body_id in hooks.driven_ids:
+        total += O.forces.f(body_id, sync=True)[2]
+    for body_id in plate.ids:
+        total += O.forces.f(body_id, sync=True)[2]
+    return -total
+
+
+class Recorder:
+    """One row of every history per sample; the energy ledger from Yade's O.energy plus vppsim's own terms.
+
+    Mapping of the ledger (vppsim name <- Yade): kinetic_energy <- computed here over the free spheres
+    (translation + rotation, half-step velocities, like the Numba engine); elastic_energy <- O.energy
+    'elastPotential' (contacts and walls) + the bond law's normal, shear (and bending) energies + the
+    membrane's springs; friction_dissipation <- 'plastDissip'; damping_dissipation <- 'nonviscDamp' (Yade's
+    estimate dt λ Σ|F||v| per component); gravity_work <- -'gravWork'; pressure_work and drive_work are
+    accumulated here each step (Yade does not see these loads as work).
+    """
+
+    def __init__(self, scene, hooks):
+        self.scene = scene
+        self.hooks = hooks
+        self.time = []
+        self.stage = []
+        self.rows = {name: [] for name in HISTORY_NAMES}
+        self.displacement_origin = 0.0
+        self.plate_on = False
+        self.energy_offset = 0.0
+        self.energy_offset = -self.stored_energy()
+        bottoms = [p["point"][2] for p in scene.planes if p["kind"] == BOTTOM_PLATE]
+        self.bottom = bottoms[0] if bottoms else None
+        self.max_overlap = 0.0
+
+    # -- observables -----------------------------------------------------------------------------------
+    def kinetic_energy(self):
+        ids = self.scene.free_ids
+        if ids.shape[0] == 0:
+            return 0.0
+        velocity, spin = self.scene.velocities(ids)
+        mass = self.scene.mass[ids]
+        inertia = 0.4 * mass * self.scene.radius[ids] ** 2
+        return float(0.5 * np.dot(mass, np.sum(velocity**2, axis=1)) + 0.5 * np.dot(inertia, np.sum(spin**2, axis=1)))
+
+    def elastic_energy(self):
+        energy = energy_term("elastPotential") + self.hooks.membrane_elastic
+        if self.scene.effects["foil_links"] and self.scene.links.shape[0]:
+            energy += bond_law.normElastEnergy() + bond_law.shearElastEnergy()
+            if self.scene.config["link_law"]["bending_stiffness"] > 0.0:
+                energy += bond_law.bendingElastEnergy()
+        return energy
+
+    def stored_energy(self):
+        return self.kinetic_energy() + self.elastic_energy()
+
+    def ledger(self):
+        kinetic = self.kinetic_energy()
+        elastic = self.elastic_energy()
+        friction = energy_term("plastDissip")
+        damping = energy_term("nonviscDamp")
+        gravity = -energy_term("gravWork")
+        pressure = self.hooks.pressure_work
+        drive = self.hooks.drive_work
+        residual = gravity + pressure + drive - (kinetic + elastic + self.energy_offset) - friction - damping
+        return {
+            "kinetic_energy": kinetic,
+            "elastic_energy": elastic,
+            "friction_dissipation": friction,
+            "damping_dissipation": damping,
+            "gravity_work": gravity,
+            "pressure_work": pressure,
+            "drive_work": drive,
+            "energy_residual": residual,
+        }
+
+    def contacts_and_overlap(self):
+        """(contacts, largest overlap / smaller radius) over sphere and wall contacts, links excluded."""
+        radius = self.scene.radius
+        n = self.scene.n_particles
+        count = 0
+        largest = 0.0
+        for interaction in O.interactions:
+            if not interaction.isReal or isinstance(interaction.phys, CohFrictPhys):
+                continue
+            depth = interaction.geom.penetrationDepth
+            if depth <= 0.0:
+                continue
+            count += 1
+            a, b = interaction.id1, interaction.id2
+            smaller = min(radius[i] for i in (a, b) if i < n)
+            largest = max(largest, depth / smaller)
+        return count + self.hooks.membrane_contacts, max(largest, self.hooks.membrane_max_overlap)
+
+    def top_plate_z(self):
+        if plate.ids:
+            return float(O.bodies[plate.ids[0]].state.pos[2])
+        driven = self.hooks.driven_ids
+        if driven:
+            return float(np.mean([O.bodies[i].state.pos[2] for i in driven]))
+        return 0.0
+
+    def envelope_volume(self, positions):
+        """½ Σ_j S_j · A_j in the xy-plane over the centres (m³), or π R² h for the rigid cylinder."""
+        scene = self.scene
+        if scene.centres.shape[0] == 0:
+            cylinder = scene.config["cylinder"]
+            if cylinder is None:
+                return math.nan
+            return math.pi * cylinder["radius"] ** 2 * (self.top_plate_z() - (self.bottom or 0.0))
+        areas = tributary_areas(positions, scene.centres, scene.centre_neighbours)
+        s = positions[scene.centres]
+        return float(0.5 * np.sum(s[:, 0] * areas[:, 0] + s[:, 1] * areas[:, 1]))
+
+    def escaped_granules(self, positions):
+        scene = self.scene
+        pos = positions[scene.granule_ids]
+        if pos.shape[0] == 0:
+            return 0
+        radial = np.hypot(pos[:, 0], pos[:, 1])
+        if scene.n_foil:
+            foil = positions[: scene.n_foil]
+            limit = float(np.hypot(foil[:, 0], foil[:, 1]).max() + scene.radius[: scene.n_foil].max())
+        elif scene.config["cylinder"] is not None:
+            limit = scene.config["cylinder"]["radius"]
+        else:
+            limit = math.inf  # no envelope: only the plates bound the granules
+        outside = radial > limit
+        if self.bottom is not None:
+            outside |= pos[:, 2] < self.bottom
+        if self.plate_on:
+            outside |= pos[:, 2] > self.top_plate_z()
+        return int(np.count_nonzero(outside))
+
+    # -- recording -------------------------------------------------------------------------------------
+    def sample(self, stage):
+        positions = self.scene.positions()
+        if not np.isfinite(positions[self.scene.alive]).all():
+            raise RunStopped(
+                f"non-finite positions at t = {O.time:.6g} s (step {O.iter}): the integration diverged. Likely "
+                "cause: a time step above the stability limit. Fix: lower numerics.time_step_safety."
+            )
+        self.time.append(O.iter * self.hooks.dt)
+        self.stage.append(STAGE_CODES[stage])
+        row = self.rows
+        row["displacement"].append(self.top_plate_z() - self.displacement_origin if stage == "oscillate" else 0.0)
+        row["force"].append(drive_reaction())
+        row["underpressure"].append(self.hooks.pressure)
+        row["envelope_volume"].append(self.envelope_volume(positions))
+        contacts, overlap = self.contacts_and_overlap()
+        row["contacts"].append(contacts)
+        row["max_overlap_ratio"].append(overlap)
+        row["escaped_granules"].append(self.escaped_granules(positions))
+        for name, value in self.ledger().items():
+            row[name].append(value)
+        guard = config["numerics"]["max_overlap_ratio"]
+        if overlap > guard:
+            raise RunStopped(
+                f"overlap {overlap:.3g} of a particle radius exceeded the guard {guard:.3g} at t = {O.time:.6g} s "
+                f"(step {O.iter}). Likely causes: a time step too close to the stability limit, a load applied "
+                "too fast for the contact stiffness, or too soft granules. Fix: lower numerics.time_step_safety, "
+                "lengthen loading.ramp_time, or raise the mass scaling."
+            )
+
+    def write(self, path):
+        arrays = {name: np.asarray(values, dtype=float) for name, values in self.rows.items()}
+        np.savez(path, time=np.asarray(self.time, dtype=float), stage=np.asarray(self.stage, dtype=np.int8), **arrays)
+
+
+def energy_term(name):
+    """Yade's O.energy[name] (J), 0 when no engine has booked that term yet."""
+    return float(O.energy[name]) if name in O.energy.keys() else 0.0
+
+
+class StageRunner:
+    """The stages of the Protocol, sampled and stopped exactly like the Numba backend's StageRunner."""
+
+    def __init__(self, scene, hooks, recorder, config):
+        self.scene = scene
+        self.hooks = hooks
+        self.recorder = recorder
+        self.config = config
+        self.protocol = config["protocol"]
+        self.dt = config["time_step"]
+        self.stages = []
+        self.particle_steps = 0
+
+    def progress(self, stage, done, total):
+        print(f"VPPSIM_PROGRESS {stage} {done:.9g} {total:.9g}", flush=True)
+
+    def advance(self, steps):
+        # O.step() runs synchronously; O.run(n, True) polls for completion every ~40 ms, too slow for short chunks
+        for _ in range(int(steps)):
+            O.step()
+        self.particle_steps += int(steps) * int(np.count_nonzero(self.scene.alive))
+
+    def run_for(self, duration, stage, sample_interval, stop=None):
+        steps_per_sample = max(1, int(round(sample_interval / self.dt)))
+        total_steps = int(math.ceil(duration / self.dt - 1e-9))
+        done = 0
+        while done < total_steps:
+            chunk = min(steps_per_sample, total_steps - done)
+            self.advance(chunk)
+            done += chunk
+            self.recorder.sample(stage)
+            self.progress(stage, done * self.dt, duration)
+            if stop is not None and stop():
+                break
+        return done * self.dt
+
+    def stage(self, name, body):
+        start_wall = time.perf_counter()
+        start_iter = O.iter
+        note = body()
+        self.stages.append(
+            {
+                "name": name,
+                "steps": O.iter - start_iter,
+                "simulated_time": (O.iter - start_iter) * self.dt,
+                "wall_time": time.perf_counter() - start_wall,
+                "note": note,
+            }
+        )
+
+    def run(self):
+        self.recorder.sample("build")
+        self.stages.append(
+            {"name": "build", "steps": 0, "simulated_time": 0.0, "wall_time": 0.0, "note": f"{self.scene.n_particles} particles"}
+        )
+        if self.protocol["fill"] is not None:
+            self.stage("fill", self.fill)
+        self.stage("pressurise", self.pressurise)
+        self.stage("oscillate", self.oscillate)
+
+    def put_top_plate_on(self):
+        add_walls(self.scene, include_top_plate=True)
+        self.recorder.plate_on = any(p["kind"] == TOP_PLATE for p in self.config["planes"])
+
+    def gravity(self, on):
+        newton.gravity = (0.0, 0.0, -self.protocol["gravity"] if on else 0.0)
+
+    def granules_calm(self, threshold_per_granule):
+        ids = self.scene.granule_ids
+        if ids.shape[0] == 0:
+            return True
+        velocity, _ = self.scene.velocities(ids)
+        energy = 0.5 * float(np.dot(self.scene.mass[ids], np.sum(velocity**2, axis=1)))
+        return energy < threshold_per_granule * ids.shape[0]
+
+    def fill(self):
+        fill = self.protocol["fill"]
+        self.gravity(True)
+        self.hooks.start_membrane(fill["membrane_height"])
+        quiet_since = [0.0, -1]
+        sample_interval = min(self.protocol["oscillate"]["sample_interval"] * 10, fill["quiet_time"] / 10)
+
+        def full():
+            entered = int(np.count_nonzero(self.scene.entered))
+            now = O.iter * self.dt
+            if entered != quiet_since[1]:
+                quiet_since[:] = [now, entered]
+                return False
+            return now - quiet_since[0] >= fill["quiet_time"] and self.granules_calm(fill["kinetic_energy_per_granule"])
+
+        self.run_for(fill["max_time"], "fill", sample_interval, stop=full)
+        reached = full()
+        before = self.recorder.ledger()["energy_residual"]
+        outside = (self.scene.kind == GRANULE) & ~self.scene.entered
+        removed = self.scene.remove_granules(outside)
+        self.hooks.stop_membrane()
+        # the stored energy carried away by the removed granules is booked, so the residual stays continuous
+        self.recorder.energy_offset += self.recorder.ledger()["energy_residual"] - before
+        self.put_top_plate_on()
+        self.recorder.sample("fill")
+        kept = int(self.scene.granule_ids.shape[0])
+        criterion = "full (no granule entered for the quiet time, granules calm)" if reached else "stopped at max_time"
+        return f"{kept} granules inside, {removed} removed above the membrane; {criterion}"
+
+    def stage_gravity(self):
+        protocol = self.protocol
+        return protocol["gravity_in_drive"] and protocol["gravity"] > 0 and self.scene.effects["gravity"]
+
+    def pressurise(self):
+        stage = self.protocol["pressurise"]
+        self.gravity(self.stage_gravity())
+        target = stage["underpressure"] if self.scene.effects["pressure"] else 0.0
+        sample_interval = self.protocol["oscillate"]["sample_interval"] * 4
+        if stage["ramp_time"] > 0 and target != 0.0:
+            self.hooks.set_pressure_ramp(0.0, target, target / stage["ramp_time"])
+            self.run_for(stage["ramp_time"], "pressurise", sample_interval)
+        self.hooks.set_pressure_ramp(target, target, 0.0)
+        self.hooks.pressure = target
+        held = self.run_for(stage["hold_time"], "pressurise", sample_interval)
+
+        def equilibrium():
+            return self.recorder.kinetic_energy() < stage["hold_kinetic_energy_ratio"] * max(
+                self.recorder.elastic_energy(), 1e-300
+            )
+
+        if not equilibrium() and stage["hold_max_time"] > stage["hold_time"]:
+            held += self.run_for(stage["hold_max_time"] - stage["hold_time"], "pressurise", sample_interval, stop=equilibrium)
+        reached = "equilibrium reached" if equilibrium() else "hold_max_time reached before equilibrium"
+        return f"p = {target:.6g} Pa, held {held:.4g} s; {reached}"
+
+    def oscillate(self):
+        stage = self.protocol["oscillate"]
+        self.gravity(self.stage_gravity())
+        self.hooks.start_drive(stage["amplitude"], 2.0 * math.pi * stage["frequency"])
+        self.recorder.displacement_origin = self.recorder.top_plate_z()
+        self.recorder.sample("oscillate")
+        duration = stage["cycles"] / stage["frequency"]
+        self.run_for(duration, "oscillate", stage["sample_interval"])
+        return f"{stage['cycles']} cycles, A = {stage['amplitude']:.4g} m, f = {stage['frequency']:.4g} Hz"
+
+
+def build_engines(scene, with_hooks):
+    """The engine list of one step (see the module docstring for the order and why)."""
+    engines = [
+        ForceResetter(),
+        InsertionSortCollider(
+            [Bo1_Sphere_Aabb(), Bo1_Wall_Aabb(), Bo1_Facet_Aabb()], avoidSelfInteractionMask=KINEMATIC_MASK,
+            label="collider",
+        ),
+    ]
+    if with_hooks:
+        engines.append(PyRunner(command="hooks.before_interactions()", iterPeriod=1, initRun=True, label="before"))
+    engines += [
+        TranslationEngine(ids=[], translationAxis=(0, 0, 1), velocity=0.0, label="plate"),
+        InteractionLoop(
+            [Ig2_Sphere_Sphere_ScGeom6D(), Ig2_Wall_Sphere_ScGeom(), Ig2_Facet_Sphere_ScGeom()],
+            [Ip2_FrictMat_FrictMat_FrictPhys()],
+            [
+                Law2_ScGeom_FrictPhys_CundallStrack(label="contact_law"),
+                Law2_ScGeom6D_CohFrictPhys_CohesionMoment(useIncrementalForm=True, label="bond_law"),
+            ],
+        ),
+    ]
+    if with_hooks:
+        engines.append(PyRunner(command="hooks.after_interactions()", iterPeriod=1, initRun=True, label="after"))
+    engines += [
+        TranslationEngine(ids=[], translationAxis=(0, 0, 1), velocity=0.0, label="particle_drive"),
+        NewtonIntegrator(damping=config["numerics"]["local_damping"] if scene.effects["local_damping"] else 0.0,
+                         gravity=tuple(float(g) for g in config["gravity"]), label="newton"),
+    ]
+    O.engines = engines
+
+
+def add_walls(scene, include_top_plate):
+    """Create the Yade walls of the scene's plates not created yet (never the membrane); driven ones join the drive."""
+    for index, plane in enumerate(config["planes"]):
+        if plane["kind"] == FILL_MEMBRANE or index in scene.wall_ids:
+            continue
+        if plane["kind"] == TOP_PLATE and not include_top_plate:
+            continue
+        body_id = scene.add_wall(index)
+        if plane["motion"] == DRIVEN:
+            plate.ids = list(plate.ids) + [body_id]
+
+
+def write_json(path, payload):
+    with open(path, "w") as handle:
+        json.dump(payload, handle)
+
+
+def run_protocol(workdir, scene):
+    """Mode 'run': the stages of the protocol, histories and summary written to ``workdir``."""
+    global hooks
+    hooks = StepHooks(scene, config)
+    build_engines(scene, with_hooks=True)
+    particle_drive.ids = hooks.driven_ids
+    O.dt = config["time_step"]
+    O.trackEnergy = True
+    # the top plate goes on after filling (it lies at the membrane height); the membrane is a Python load
+    add_walls(scene, include_top_plate=config["protocol"]["fill"] is None)
+    recorder = Recorder(scene, hooks)
+    runner = StageRunner(scene, hooks, recorder, config)
+    start = time.perf_counter()
+    completed, failure = True, ""
+    try:
+        runner.run()
+    except RunStopped as error:
+        completed, failure = False, str(error)
+    recorder.write(os.path.join(workdir, "histories.npz"))
+    write_json(
+        os.path.join(workdir, "summary.json"),
+        {
+            "completed": completed,
+            "failure": failure,
+            "stages": runner.stages,
+            "wall_time": time.perf_counter() - start,
+            "particle_steps": runner.particle_steps,
+            "yade_version": version,
+            "threads": O.numThreads,
+        },
+    )
+
+
+def run_benchmark(workdir, scene):
+    """Mode 'bench': Yade's own step rate on the scene (no Python hooks), timed inside Yade."""
+    bench = config["bench"]
+    build_engines(scene, with_hooks=False)
+    O.dt = config["time_step"]
+    O.trackEnergy = True
+    add_walls(scene, include_top_plate=True)
+    if config["cylinder"] is not None:
+        scene.add_cylinder_facets(bench["cylinder_segments"])
+    O.run(bench["warmup_steps"], True)
+    start = time.perf_counter()
+    O.run(bench["steps"], True)
+    wall = time.perf_counter() - start
+    write_json(
+        os.path.join(workdir, "bench.json"),
+        {"wall_time": wall, "steps": bench["steps"], "particles": scene.n_particles, "threads": O.numThreads,
+         "yade_version": version},
+    )
+
+
+workdir = os.environ["VPPSIM_YADE_WORKDIR"]
+with open(os.path.join(workdir, "run.json")) as handle:
+    config = json.load(handle)
+yade_scene = YadeScene(dict(np.load(os.path.join(workdir, "scene.npz"))), config)
+if config["mode"] == "bench":
+    run_benchmark(workdir, yade_scene)
+else:
+    run_protocol(workdir, yade_scene)
+sys.stdout.flush()
