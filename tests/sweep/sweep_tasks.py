@@ -8,6 +8,12 @@ import time
 from pathlib import Path
 
 
+def call(task_and_argument: tuple) -> object:
+    """task(argument), for a mix of tasks in one executor run."""
+    task, argument = task_and_argument
+    return task(argument)
+
+
 def square(number: int) -> int:
     """number^2, after a short pause so that several workers share the tasks."""
     time.sleep(0.05)

@@ -67,12 +67,9 @@ def test_retries_exhausted_reports_the_last_error(executor, tmp_path):
 
 
 def test_local_worker_death_is_a_failed_attempt_and_the_rest_go_on(local_executor, tmp_path):
-    arguments = {"dies": str(tmp_path / "marker"), **{str(n): n for n in range(4)}}
-    tasks = {"dies": sweep_tasks.die_once}
-
-    outcomes = local_executor.run(
-        _dispatch, {key: (tasks.get(key, sweep_tasks.square), value) for key, value in arguments.items()}, retries=1
-    )
+    arguments = {"dies": (sweep_tasks.die_once, str(tmp_path / "marker"))}
+    arguments.update({str(n): (sweep_tasks.square, n) for n in range(4)})
+    outcomes = local_executor.run(sweep_tasks.call, arguments, retries=1)
     assert outcomes["dies"].succeeded and outcomes["dies"].attempts == 2
     assert all(outcomes[str(n)].value == n * n for n in range(4))
 
@@ -99,8 +96,3 @@ def test_dask_workers_get_private_cache_slots_and_their_thread_share(dask_execut
     assert all(setting["cache_directory"] == setting["slot"] for setting in settings)
     cores = dask_executor.client.run(available_cores)
     assert all(setting["numba_threads"] == max(1, min(cores.values()) // 2) for setting in settings)
-
-
-def _dispatch(task_and_argument):
-    task, argument = task_and_argument
-    return task(argument)

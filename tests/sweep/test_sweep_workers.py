@@ -1,0 +1,100 @@
+"""Worker preparation: cache slots held by live processes only, thread budgets, workers that die with the driver."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from vppsim.sweep.workers import thread_budget
+
+_HOLD_SLOT = """
+import sys, time
+from vppsim.sweep.workers import claim_cache_slot
+print(claim_cache_slot(sys.argv[1]), flush=True)
+print(claim_cache_slot(sys.argv[1]), flush=True)
+time.sleep(float(sys.argv[2]))
+"""
+
+
+def _hold_slot(cache_root: Path, seconds: float) -> tuple[subprocess.Popen, Path]:
+    process = subprocess.Popen(
+        [sys.executable, "-c", _HOLD_SLOT, str(cache_root), str(seconds)], stdout=subprocess.PIPE, text=True
+    )
+    first, again = process.stdout.readline().strip(), process.stdout.readline().strip()
+    assert first == again, "a process keeps the slot it claimed"
+    return process, Path(first)
+
+
+def test_live_processes_hold_distinct_slots_and_a_dead_ones_slot_is_reused(tmp_path):
+    first, first_slot = _hold_slot(tmp_path, 30)
+    second, second_slot = _hold_slot(tmp_path, 30)
+    try:
+        assert (first_slot.name, second_slot.name) == ("slot-0", "slot-1")
+        assert first_slot.is_dir() and second_slot.is_dir()
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+        third, third_slot = _hold_slot(tmp_path, 0)
+        third.wait()
+        assert third_slot == first_slot, "the kernel releases a killed process's lock"
+    finally:
+        for process in (first, second):
+            process.kill()
+            process.wait()
+
+
+@pytest.mark.parametrize(("workers", "cores", "expected"), [(1, 16, 16), (2, 16, 8), (3, 16, 5), (4, 2, 1), (0, 4, 4)])
+def test_thread_budget_keeps_workers_times_threads_within_the_cores(workers, cores, expected):
+    assert thread_budget(workers, cores) == expected
+
+
+_DRIVER = """
+import sys, time
+sys.path.insert(0, {tests!r})
+import sweep_tasks
+from vppsim.sweep.executors import LocalProcessExecutor
+with LocalProcessExecutor(1, threads_per_worker=1, cache_root={cache!r}) as executor:
+    executor.run(sweep_tasks.sleep_forever, {{"forever": {pid_file!r}}})
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers die with their driver through prctl (Linux)")
+def test_local_workers_die_with_a_killed_driver(tmp_path):
+    pid_file = tmp_path / "worker.pid"
+    script = _DRIVER.format(tests=str(Path(__file__).parent), cache=str(tmp_path / "cache"), pid_file=str(pid_file))
+    driver = subprocess.Popen([sys.executable, "-c", textwrap.dedent(script)])
+    try:
+        deadline = time.monotonic() + 60
+        while not pid_file.exists() or not pid_file.read_text():
+            assert time.monotonic() < deadline, "the worker never started its task"
+            assert driver.poll() is None, "the driver ended early"
+            time.sleep(0.05)
+        worker_pid = int(pid_file.read_text())
+        driver.send_signal(signal.SIGKILL)
+        driver.wait()
+        deadline = time.monotonic() + 10
+        while _alive(worker_pid):
+            assert time.monotonic() < deadline, "the worker outlived its driver"
+            time.sleep(0.05)
+    finally:
+        driver.kill()
+        driver.wait()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # A dead child of a dead driver is reaped by init; until then it is a zombie, which is not alive either.
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as stat:
+            return stat.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
