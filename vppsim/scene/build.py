@@ -160,6 +160,7 @@ def build_protocol(spec: StudySpec) -> Protocol:
             frequency=frequency,
             cycles=spec.excitation.cycles,
             sample_interval=sample_interval if sample_interval is not None else 1.0 / (SAMPLES_PER_CYCLE * frequency),
+            snapshot_frames=spec.output.snapshot_frames,
         ),
         gravity=fill_spec.gravity,
         gravity_in_drive=fill_spec.gravity_in_drive,

@@ -38,6 +38,7 @@ class OscillateStage:
     frequency: float  # Hz (time scaling applied)
     cycles: int
     sample_interval: float  # s between recorded samples
+    snapshot_frames: int = 0  # particle snapshots spread evenly over the drive (plus one at each stage end)
 
 
 @dataclasses.dataclass(frozen=True)

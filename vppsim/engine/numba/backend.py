@@ -128,18 +128,25 @@ class StageRunner:
     def _effects(self, **changes) -> EffectSet:
         return dataclasses.replace(self.scene.effects, **changes)
 
-    def _run_for(self, duration: float, stage: str, sample_interval: float, stop=None) -> float:
-        """Advance ``duration`` s (or until ``stop()`` is true at a sample), sampling every ``sample_interval``."""
+    def _run_for(self, duration: float, stage: str, sample_interval: float, stop=None, snapshots: int = 0) -> float:
+        """Advance ``duration`` s (or until ``stop()`` is true at a sample), sampling every ``sample_interval``
+        and taking ``snapshots`` particle snapshots evenly over the duration."""
         dt = self.time_step
         steps_per_sample = max(1, int(round(sample_interval / dt)))
         total_steps = int(math.ceil(duration / dt - 1e-9))
+        snapshot_steps = {int(round(total_steps * (k + 1) / snapshots)) for k in range(snapshots)} if snapshots else set()
         done = 0
         while done < total_steps:
             chunk = min(steps_per_sample, total_steps - done)
+            upcoming = [s for s in snapshot_steps if done < s < done + chunk]
+            if upcoming:
+                chunk = min(upcoming) - done
             self.sim.advance(chunk)
             done += chunk
             self.pressure = self.sim.controls.pressure
             self.recorder.sample(stage, self.pressure)
+            if done in snapshot_steps:
+                self.recorder.snapshot()
             if self.progress is not None:
                 self.progress.advance_to(done * dt)
             self._maybe_checkpoint()
@@ -304,5 +311,5 @@ class StageRunner:
         duration = stage.cycles / stage.frequency
         if self.progress is not None:
             self.progress.start_stage("oscillate", duration, "s")
-        self._run_for(duration, "oscillate", stage.sample_interval)
+        self._run_for(duration, "oscillate", stage.sample_interval, snapshots=stage.snapshot_frames)
         return f"{stage.cycles} cycles, A = {stage.amplitude:.4g} m, f = {stage.frequency:.4g} Hz"

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from vppsim.engine.numba.simulation import Simulation
-from vppsim.engine.result import HISTORY_VARIABLES, STAGE_CODES, RunResult, StageRecord
+from vppsim.engine.result import HISTORY_VARIABLES, STAGE_CODES, RunResult, Snapshot, StageRecord
 from vppsim.scene.envelope import tributary_area_vectors
 from vppsim.scene.scene import Motion, ParticleKind, WallKind
 
@@ -22,6 +22,7 @@ class HistoryRecorder:
         self.stage: list[int] = []
         self.rows: dict[str, list[float]] = {name: [] for name in HISTORY_VARIABLES}
         self.stages: list[StageRecord] = []
+        self.snapshots: list[Snapshot] = []
         scene = simulation.scene
         self._lattice = scene.lattice
         self._foil = np.flatnonzero(scene.kind != ParticleKind.GRANULE)
@@ -108,6 +109,28 @@ class HistoryRecorder:
         ):
             row[name].append(getattr(ledger, name))
 
+    def snapshot(self) -> None:
+        """Keep a copy of the particle state now (positions, velocities, per-particle friction work, contacts)."""
+        sim = self.simulation
+        b = sim.bodies
+        contacts = np.zeros(b.radius.shape[0], dtype=np.int32)
+        if sim.effects.granular_contact and sim.pairs.other.size:
+            touching = sim.pairs.penetration > 0.0
+            np.add.at(contacts, sim.pairs.owner[touching], 1)
+            np.add.at(contacts, sim.pairs.other[touching], 1)
+        contacts += np.count_nonzero(sim.walls.penetration > 0.0, axis=1).astype(np.int32)
+        self.snapshots.append(
+            Snapshot(
+                time=sim.time,
+                positions=b.position.copy(),
+                velocities=b.velocity.copy(),
+                radii=b.radius.copy(),
+                kind=b.kind.copy(),
+                friction_dissipation=b.friction_dissipation.copy(),
+                contact_count=contacts,
+            )
+        )
+
     def result(self, *, completed: bool = True, failure: str = "") -> RunResult:
         return RunResult(
             time=np.asarray(self.time, dtype=np.float64),
@@ -115,6 +138,7 @@ class HistoryRecorder:
             stage=np.asarray(self.stage, dtype=np.int8),
             attrs=dict(self.attrs),
             stages=list(self.stages),
+            snapshots=list(self.snapshots),
             completed=completed,
             failure=failure,
         )
