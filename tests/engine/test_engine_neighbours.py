@@ -1,0 +1,147 @@
+"""Neighbour list, history across rebuilds, determinism, and serial vs parallel kernels.
+
+Why a tiny-skin run must equal a huge-skin run number for number: a candidate pair that does not touch adds
+exact zeros to the gather sums (x + 0.0 == x) and keeps a zero shear force; a pair that enters the list anew
+starts with a zero shear force too, and rotating a zero vector gives zero whatever the stored normal. So the
+list only decides which zeros are added, as long as it holds every touching pair and carries the history
+of the touching ones across a rebuild: the equality below tests exactly that.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vppsim.engine.numba import state as engine_state
+
+YOUNG = 1.0e6
+
+
+def time_step(scenes) -> float:
+    return 0.1 * math.sqrt(scenes.sphere_mass() / (YOUNG * scenes.RADIUS))
+
+
+def frictional_box(scenes, n=96, seed=0):
+    """Granules thrown into a box with gravity, friction and damping: many contacts that slide, stick and part."""
+    return scenes.granular_box(
+        n, seed=seed, speed=0.3, young_modulus=YOUNG, columns=4, friction_angle=0.5, local_damping=True
+    )
+
+
+def settling_column(scenes, n=400):
+    """The frictional `column` scene (E = 1 GPa) at a small dt: ~1500 contacts from the start, sagging slowly."""
+    from vppsim.scene.primitives import column_scene
+
+    scene = column_scene(n)
+    return scene, 0.2 * math.sqrt(scenes.sphere_mass() / (scene.materials.young_modulus[0] * scenes.RADIUS))
+
+
+def touching_pairs(position, radius) -> set[tuple[int, int]]:
+    """All (i < j) with |x_i − x_j| < r_i + r_j, by brute force over every pair."""
+    distance = np.linalg.norm(position[:, None, :] - position[None, :, :], axis=-1)
+    reach = radius[:, None] + radius[None, :]
+    i, j = np.nonzero(np.triu(distance < reach, k=1))
+    return set(zip(i.tolist(), j.tolist()))
+
+
+def engine_contacts(sim) -> set[tuple[int, int]]:
+    pairs = sim.pairs
+    touching = pairs.penetration > 0.0
+    return set(zip(pairs.owner[touching].tolist(), pairs.other[touching].tolist()))
+
+
+@pytest.mark.parametrize("kind", ["box", "column"])
+def test_no_contact_is_ever_dropped(scenes, kind):
+    """Skins of ~1 % of the distance a granule moves between checks: at 40 checkpoints the contacts the engine
+    evaluated are all the touching pairs, by brute force (a thrown box: fast; a settling column: dense)."""
+    if kind == "box":
+        scene, dt, skin, minimum, interval = frictional_box(scenes), time_step(scenes), 0.01 * scenes.RADIUS, 150, 250
+    else:
+        (scene, dt), skin, minimum, interval = settling_column(scenes), 1e-5 * scenes.RADIUS, 20_000, 100
+    sim = scenes.simulation(scene, dt, local_damping=0.3, skin=skin, max_overlap_ratio=0.3)
+    checked = 0
+    for _ in range(40):
+        sim.advance(interval - 1)
+        evaluated_at = sim.bodies.position.copy()  # the next step evaluates its contacts here
+        sim.advance(1)
+        expected = touching_pairs(evaluated_at, scene.radii)
+        assert engine_contacts(sim) == expected
+        checked += len(expected)
+    print(f"{kind}: {checked} contacts checked, {sim.neighbour_builds} list builds")
+    assert checked > minimum and sim.neighbour_builds > 40
+
+
+@pytest.mark.parametrize("skin", [1e-6, 1e-5])
+def test_history_survives_rebuilds(scenes, skin):
+    """Tiny skins (a rebuild every step or every few) give the very same run as a skin so large that the list
+    is never rebuilt: the settling frictional column, whose contacts carry shear forces throughout."""
+    scene, dt = settling_column(scenes)
+    once = scenes.simulation(scene, dt, local_damping=0.3, skin=20 * scenes.RADIUS)
+    often = scenes.simulation(scene, dt, local_damping=0.3, skin=skin * scenes.RADIUS)
+    sheared = 0
+    for _ in range(20):
+        once.advance(100)
+        often.advance(100)
+        sheared = max(sheared, int(np.count_nonzero(np.linalg.norm(often.pairs.shear_force, axis=1))))
+    print(f"skin {skin} R: {often.neighbour_builds} builds, up to {sheared} sheared contacts carried")
+    assert once.neighbour_builds == 1 and often.neighbour_builds > 50
+    assert sheared > 500
+    for name in ("position", "velocity", "angular_velocity", "force", "torque", "friction_dissipation"):
+        assert np.array_equal(getattr(once.bodies, name), getattr(often.bodies, name)), name
+
+
+def run_box(scenes, *, threads, parallel, seed=0, steps=2000):
+    scene = frictional_box(scenes, seed=seed)
+    sim = scenes.simulation(scene, time_step(scenes), local_damping=0.3, threads=threads, max_overlap_ratio=0.3)
+    sim.parallel = parallel  # below 3000 particles Simulation picks the serial kernels; force the choice
+    sim.advance(steps)
+    return sim
+
+
+def assert_identical(first, second):
+    for name in engine_state.Bodies._fields:
+        assert np.array_equal(getattr(first.bodies, name), getattr(second.bodies, name)), name
+    assert first.ledger() == second.ledger()
+
+
+def test_repeated_runs_are_identical(scenes):
+    """One thread, run twice: the same numbers (no hidden state, no dependence on the grid or on timing)."""
+    assert_identical(run_box(scenes, threads=1, parallel=False), run_box(scenes, threads=1, parallel=False))
+
+
+def test_parallel_kernels_match_serial_bit_for_bit(scenes):
+    """prange kernels on 2 threads, twice, and the serial kernels: identical.
+
+    Every parallel loop writes only its own slots (pairs their history and outputs, particles their gather
+    in a fixed CSR order), and the only reductions are maxima, which are exact: so not even round-off differs.
+    """
+    serial = run_box(scenes, threads=1, parallel=False)
+    parallel = run_box(scenes, threads=2, parallel=True)
+    again = run_box(scenes, threads=2, parallel=True)
+    assert_identical(parallel, again)
+    assert_identical(serial, parallel)
+
+
+def test_neighbour_list_is_a_sorted_half_list(scenes):
+    """Rows by owner i, each sorted by j > i, the by-other CSR a permutation of the pairs grouped by j."""
+    scene = frictional_box(scenes)
+    sim = scenes.simulation(scene, time_step(scenes), local_damping=0.3, max_overlap_ratio=0.3)
+    sim.advance(500)
+    pairs = sim.pairs
+    n = scene.n_particles
+    for i in range(n):
+        row = pairs.other[pairs.row_start[i] : pairs.row_start[i + 1]]
+        assert np.all(row > i) and np.all(np.diff(row) > 0)
+        assert np.all(pairs.owner[pairs.row_start[i] : pairs.row_start[i + 1]] == i)
+    assert sorted(pairs.by_other_pair.tolist()) == list(range(pairs.other.shape[0]))
+    for j in range(n):
+        members = pairs.by_other_pair[pairs.by_other_start[j] : pairs.by_other_start[j + 1]]
+        assert np.all(pairs.other[members] == j)
+    # the candidates are exactly the pairs within r_i + r_j + skin at the last build
+    reference = sim.bodies.reference_position
+    distance = np.linalg.norm(reference[pairs.owner] - reference[pairs.other], axis=1)
+    assert np.all(distance < 2 * scenes.RADIUS + sim.params.skin)
+    within = np.linalg.norm(reference[:, None] - reference[None, :], axis=-1) < 2 * scenes.RADIUS + sim.params.skin
+    assert pairs.other.shape[0] == int(np.count_nonzero(np.triu(within, k=1)))
