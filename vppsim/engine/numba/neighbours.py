@@ -27,12 +27,16 @@ def _cell_grid(position, cell_size, max_cells):
         high[d] = position[:, d].max()
     size = cell_size
     while True:
-        dims = np.empty(3, dtype=np.int64)
+        # count cells in floating point: for a scattered (diverging) cloud the int64 product would overflow
+        total = 1.0
         for d in range(3):
-            dims[d] = max(1, int(math.floor((high[d] - low[d]) / size)) + 1)
-        if dims[0] * dims[1] * dims[2] <= max_cells:
+            total *= math.floor((high[d] - low[d]) / size) + 1.0
+        if total <= max_cells:
             break
         size *= 1.26
+    dims = np.empty(3, dtype=np.int64)
+    for d in range(3):
+        dims[d] = max(1, int(math.floor((high[d] - low[d]) / size)) + 1)
     cell = np.empty(n, dtype=np.int64)
     coords = np.empty((n, 3), dtype=np.int64)
     for i in range(n):

@@ -127,6 +127,7 @@ class Simulation:
         done = 0
         while done < n_steps:
             if self._needs_rebuild:
+                self._check_finite()  # a cell grid cannot be built over NaN/inf positions
                 self._rebuild()
             c = self.controls
             controls = engine_state.Controls(
