@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vppsim.engine.result import HISTORY_VARIABLES, STAGE_CODES, RunResult, StageRecord
+from vppsim.engine.result import HISTORY_VARIABLES, STAGE_CODES, RunResult, Snapshot, StageRecord
+from vppsim.scene.scene import ParticleKind
 
 FREQUENCY = 20.0  # Hz
 AMPLITUDE = 1e-3  # m
@@ -141,3 +142,37 @@ def truncated(result: RunResult, samples: int) -> RunResult:
         completed=False,
         failure="",
     )
+
+
+def synthetic_snapshots(frames: int = 3, particles: int = 50, *, seed: int = 0) -> list[Snapshot]:
+    """``frames`` particle snapshots of ``particles`` particles (a few foil spheres of each kind, then granules)
+    moving with constant random velocities; friction dissipation grows and contact counts vary between frames."""
+    rng = np.random.default_rng(seed)
+    kind = np.full(particles, ParticleKind.GRANULE, dtype=np.int8)
+    kind[: particles // 3] = ParticleKind.FOIL
+    kind[: particles // 10] = ParticleKind.FOIL_CENTRE
+    radii = np.where(kind == ParticleKind.GRANULE, 1e-3, 4e-4)
+    start = rng.uniform(-5e-3, 5e-3, (particles, 3))
+    velocities = rng.normal(0.0, 0.05, (particles, 3))
+    dissipation_rate = rng.uniform(0.0, 1e-4, particles)
+    snapshots = []
+    for frame in range(frames):
+        time = 0.2 + 0.01 * frame
+        snapshots.append(
+            Snapshot(
+                time=time,
+                positions=start + velocities * time,
+                velocities=velocities.copy(),
+                radii=radii.copy(),
+                kind=kind.copy(),
+                friction_dissipation=dissipation_rate * time,
+                contact_count=rng.integers(0, 9, particles).astype(np.int32),
+            )
+        )
+    return snapshots
+
+
+def with_snapshots(result: RunResult, snapshots: list[Snapshot]) -> RunResult:
+    """``result`` carrying ``snapshots`` (what a backend returns with output.snapshot_frames > 0)."""
+    result.snapshots = list(snapshots)
+    return result

@@ -4,6 +4,7 @@ A run directory holds:
 
 * ``spec.yaml``   the full spec of the run (written first);
 * ``run.nc``      the run dataset, rewritten atomically by every checkpoint (``completed = 0``) and at the end;
+* ``snapshots.nc`` particle snapshots (only when the run takes some), written like run.nc, before it;
 * ``run.log``     a human-readable log, one timestamped line per event;
 * ``status.json`` state (running / done / failed), pid, host, times, failure;
 * ``heartbeat``   touched by every checkpoint; an old heartbeat or a dead pid means the run was killed (stale);
@@ -32,6 +33,7 @@ import xarray as xr
 
 from vppsim.engine.result import RunResult
 from vppsim.store.dataset import result_to_dataset
+from vppsim.store.snapshots import SNAPSHOT_FILE, snapshot_encoding, snapshots_to_dataset
 
 RUN_FILE = "run.nc"
 SPEC_FILE = "spec.yaml"
@@ -83,10 +85,24 @@ def _netcdf_encoding(dataset: xr.Dataset) -> dict[str, dict[str, Any]]:
     return encoding
 
 
+def _umask() -> int:
+    # os.umask can only be read by setting it; put it straight back.
+    current = os.umask(0o022)
+    os.umask(current)
+    return current
+
+
 def _temporary_sibling(path: Path) -> Path:
-    """A fresh empty file next to ``path`` (same file system, so os.replace is atomic)."""
+    """A fresh empty file next to ``path`` (same file system, so os.replace is atomic).
+
+    mkstemp creates it readable by its owner only; it gets the permissions of a file made by ``open`` (0666 less
+    the umask), so results stay readable by the group and colleagues as any other output would be.
+    """
     descriptor, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(descriptor)
+    try:
+        os.fchmod(descriptor, 0o666 & ~_umask())
+    finally:
+        os.close(descriptor)
     return Path(name)
 
 
@@ -95,16 +111,20 @@ def _fsync(path: Path) -> None:
         os.fsync(handle.fileno())
 
 
-def write_netcdf_atomic(dataset: xr.Dataset, path: Path | str) -> Path:
+def write_netcdf_atomic(
+    dataset: xr.Dataset, path: Path | str, *, encoding: dict[str, dict[str, Any]] | None = None
+) -> Path:
     """Write ``dataset`` to ``path`` (NETCDF4 format) so that readers see either the old file or the new one.
 
     The data go to a temporary file in the same directory, are flushed to disk, then ``os.replace`` puts them in
     place. If writing fails, the temporary file is removed and an existing ``path`` is left untouched.
+    ``encoding`` (xarray's per-variable netCDF encoding) defaults to the run.nc one: compressed time series.
     """
     path = Path(path)
     temporary = _temporary_sibling(path)
     try:
-        dataset.to_netcdf(temporary, engine="netcdf4", format="NETCDF4", encoding=_netcdf_encoding(dataset))
+        chosen_encoding = _netcdf_encoding(dataset) if encoding is None else encoding
+        dataset.to_netcdf(temporary, engine="netcdf4", format="NETCDF4", encoding=chosen_encoding)
         _fsync(temporary)
         os.replace(temporary, path)
     except BaseException:
@@ -236,11 +256,18 @@ class RunWriter:
         self.engine_version = engine_version
         self.finished = False
         self._started = _now_iso()
+        # Snapshots only accumulate during a run: a checkpoint rewrites snapshots.nc only when new ones came.
+        self._snapshots_written = 0
 
     @property
     def run_path(self) -> Path:
         """Path of run.nc."""
         return self.directory / RUN_FILE
+
+    @property
+    def snapshot_path(self) -> Path:
+        """Path of snapshots.nc (present only for runs that took snapshots)."""
+        return self.directory / SNAPSHOT_FILE
 
     @classmethod
     def create(
@@ -296,7 +323,7 @@ class RunWriter:
 
     def _reset(self, previous: RunState) -> None:
         """Remove the previous attempt's outputs, the DONE marker first so no reader sees a stale 'finished'."""
-        for name in (DONE_MARKER, RUN_FILE, STATUS_FILE, HEARTBEAT_FILE):
+        for name in (DONE_MARKER, RUN_FILE, SNAPSHOT_FILE, STATUS_FILE, HEARTBEAT_FILE):
             (self.directory / name).unlink(missing_ok=True)
         self.log(f"previous attempt ({previous.value}) discarded; starting again")
 
@@ -331,6 +358,25 @@ class RunWriter:
             result, spec_yaml=self.spec_yaml, spec_hash=self.spec_hash, study_name=self.study_name, seed=self.seed
         )
 
+    def _write_snapshots(self, result: RunResult, *, completed: bool) -> None:
+        """Atomically (re)write snapshots.nc when ``result`` holds snapshots not yet on disk (or at the end, to mark
+        the file completed)."""
+        count = len(result.snapshots)
+        if count == 0 or (count == self._snapshots_written and not completed):
+            return
+        provenance = {
+            "study_name": self.study_name,
+            "run_id": self.identifier,
+            "spec_hash": self.spec_hash,
+            "seed": int(self.seed),
+            "backend": self.backend,
+            "engine_version": self.engine_version,
+            "completed": int(completed),
+        }
+        dataset = snapshots_to_dataset(result.snapshots, attributes=provenance)
+        write_netcdf_atomic(dataset, self.snapshot_path, encoding=snapshot_encoding(dataset))
+        self._snapshots_written = count
+
     @staticmethod
     def _progress(result: RunResult) -> dict[str, Any]:
         time = np.asarray(result.time)
@@ -340,6 +386,7 @@ class RunWriter:
         """Atomically rewrite run.nc with the partial ``result`` (always ``completed = 0``) and beat the heartbeat."""
         dataset = self._dataset(result)
         dataset.attrs["completed"] = 0
+        self._write_snapshots(result, completed=False)
         write_netcdf_atomic(dataset, self.run_path)
         self._write_status(RunState.RUNNING, **self._progress(result))
         self._beat()
@@ -350,11 +397,13 @@ class RunWriter:
         runtime guard (``completed`` False) gets status failed with its ``failure``, and no DONE marker.
 
         ``enrich`` (e.g. the analysis' cycle metrics) may add variables to a completed run's dataset before it
-        is written, so the metrics land in the same atomic write as the histories.
+        is written, so the metrics land in the same atomic write as the histories. The snapshots, if any, go to
+        snapshots.nc first, so a DONE run has both files.
         """
         dataset = self._dataset(result)
         if enrich is not None and result.completed:
             dataset = enrich(dataset)
+        self._write_snapshots(result, completed=bool(result.completed))
         write_netcdf_atomic(dataset, self.run_path)
         self.finished = True
         if result.completed:
