@@ -13,7 +13,9 @@ are refused with :class:`~vppsim.engine.backend.UnsupportedEffect` before anythi
   the Numba engine's Hertz-Mindlin kernel, so it would not be the same model;
 * ``cylinder_wall``: Yade has no rigid cylinder whose inside is the contact side; facets would make a polygon,
   a different wall;
-* plane walls that are not axis-aligned (Yade's ``Wall`` is a plane normal to x, y or z).
+* plane walls that are not axis-aligned (Yade's ``Wall`` is a plane normal to x, y or z);
+* filling a foil envelope: the Numba backend pours the granules through a rigid fill tube (a granules-only
+  cylinder continuing the envelope upward), which Yade cannot represent for the same reason as the cylinder.
 
 Energy terms come from Yade's ``O.energy`` where Yade books them and are accumulated by the script otherwise;
 see :class:`Recorder` in the script for the mapping. The damping dissipation is Yade's own estimate
@@ -305,6 +307,13 @@ class YadeBackend:
     ) -> RunResult:
         """Run ``scene`` through ``protocol`` in Yade. ``checkpoint`` is not called: Yade runs as one process."""
         self.capabilities().check(self.name, scene.effects)
+        if protocol.fill is not None and scene.lattice is not None:
+            raise UnsupportedEffect(
+                "backend 'yade' cannot fill a foil envelope the way the 'numba' backend does: the granules pour in "
+                "through a rigid fill tube (a cylinder that touches granules only), and Yade has no cylinder wall "
+                "whose inside is the contact side. Run the fill with the 'numba' backend, or use a study without "
+                "granules (granules.count: none)."
+            )
         time_step, limit = check_time_step(scene, protocol)
         threads = self.resolve_threads(protocol)
         config = {"mode": "run", "time_step": time_step, "protocol": dataclasses.asdict(protocol),

@@ -131,8 +131,6 @@ class YadeScene:
         self.alive = np.ones(self.n_particles, dtype=bool)
         self.entered = np.zeros(self.n_particles, dtype=bool)
         self._build_spheres(arrays)
-        if self.effects["foil_links"] and self.links.shape[0]:
-            self._build_links()
         self.refresh_ids()
 
     # -- construction ----------------------------------------------------------------------------------
@@ -175,8 +173,13 @@ class YadeScene:
                 )
             )
 
-    def _build_links(self):
-        """One CohFrictPhys per foil link, with the link law's stiffnesses and the link's rest length."""
+    def build_links(self):
+        """One CohFrictPhys per foil link, with the link law's stiffnesses and the link's rest length.
+
+        Needs the engines in place: ``utils.createInteraction`` runs the InteractionLoop's geometry functor.
+        """
+        if not (self.effects["foil_links"] and self.links.shape[0]):
+            return
         law = self.config["link_law"]
         radius = self.radius
         for (a, b), rest in zip(self.links, self.link_rest):
@@ -471,7 +474,8 @@ class Recorder:
 
     def elastic_energy(self):
         energy = energy_term("elastPotential") + self.hooks.membrane_elastic
-        if self.scene.effects["foil_links"] and self.scene.links.shape[0]:
+        # before the first step the bond law has no scene yet (and the links, built at rest, store nothing)
+        if self.scene.effects["foil_links"] and self.scene.links.shape[0] and O.iter > 0:
             energy += bond_law.normElastEnergy() + bond_law.shearElastEnergy()
             if self.scene.config["link_law"]["bending_stiffness"] > 0.0:
                 energy += bond_law.bendingElastEnergy()
@@ -566,12 +570,19 @@ class Recorder:
                 f"non-finite positions at t = {O.time:.6g} s (step {O.iter}): the integration diverged. Likely "
                 "cause: a time step above the stability limit. Fix: lower numerics.time_step_safety."
             )
-        self.time.append(O.iter * self.hooks.dt)
+        now = O.iter * self.hooks.dt
+        if self.time and self.time[-1] == now:
+            # a second sample at the same instant (a stage boundary) replaces the first, as in the Numba engine
+            self.time.pop()
+            self.stage.pop()
+            for values in self.rows.values():
+                values.pop()
+        self.time.append(now)
         self.stage.append(STAGE_CODES[stage])
         row = self.rows
         row["displacement"].append(self.top_plate_z() - self.displacement_origin if stage == "oscillate" else 0.0)
         row["force"].append(drive_reaction())
-        row["underpressure"].append(self.hooks.pressure)
+        row["underpressure"].append(self.hooks.current_pressure())  # the pressure of the step to come
         row["envelope_volume"].append(self.envelope_volume(positions))
         contacts, overlap = self.contacts_and_overlap()
         row["contacts"].append(contacts)
@@ -715,7 +726,6 @@ class StageRunner:
             self.hooks.set_pressure_ramp(0.0, target, target / stage["ramp_time"])
             self.run_for(stage["ramp_time"], "pressurise", sample_interval)
         self.hooks.set_pressure_ramp(target, target, 0.0)
-        self.hooks.pressure = target
         held = self.run_for(stage["hold_time"], "pressurise", sample_interval)
 
         def equilibrium():
@@ -793,6 +803,7 @@ def run_protocol(workdir, scene):
     global hooks
     hooks = StepHooks(scene, config)
     build_engines(scene, with_hooks=True)
+    scene.build_links()
     particle_drive.ids = hooks.driven_ids
     O.dt = config["time_step"]
     O.trackEnergy = True
@@ -825,6 +836,7 @@ def run_benchmark(workdir, scene):
     """Mode 'bench': Yade's own step rate on the scene (no Python hooks), timed inside Yade."""
     bench = config["bench"]
     build_engines(scene, with_hooks=False)
+    scene.build_links()
     O.dt = config["time_step"]
     O.trackEnergy = True
     add_walls(scene, include_top_plate=True)

@@ -1,0 +1,17 @@
+"""Fixtures of the backend cross-checks: tiny identical scenes, and a skip when Yade is not installed."""
+
+from __future__ import annotations
+
+import pytest
+
+from vppsim.engine.yade.backend import YadeBackend
+
+
+@pytest.fixture(scope="session")
+def yade_backend() -> YadeBackend:
+    """The Yade backend, one thread (CI has two cores and pytest may run two workers); skips without Yade."""
+    backend = YadeBackend(threads=1, timeout=600)
+    missing = backend.availability()
+    if missing:
+        pytest.skip(f"Yade is not usable here: {missing}")
+    return backend

@@ -1,0 +1,192 @@
+"""The 'yade' backend against the Numba engine on identical small scenes, and its refusals.
+
+Agreement tolerance 1 %: both backends integrate the same laws with the same time step, so on these
+deterministic (non-chaotic) paths they differ only by rounding and by the one documented difference of the
+contact kinematics: Yade's default Ig2 (avoidGranularRatcheting) scales the translational relative velocity of
+a contact by (R_a + R_b)/(R_a + R_b - u_n), an O(u_n/R) ~ 0.5 % change of the shear increment that the Numba
+kernel leaves out. Forces and stored energy stay well inside 1 %; the friction dissipation, a small difference
+of large terms while the contact slides, shows it amplified.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vppsim.engine.backend import UnsupportedEffect
+from vppsim.engine.numba.simulation import Simulation
+from vppsim.engine.registry import get_backend
+from vppsim.engine.result import HISTORY_VARIABLES, STAGE_CODES
+from vppsim.engine.yade.backend import INSTALL_COMMAND, YadeBackend
+from vppsim.scene.build import build_protocol, build_scene
+from vppsim.scene.primitives import granular_scene, plane
+from vppsim.scene.protocol import Numerics, OscillateStage, PressuriseStage, Protocol
+from vppsim.scene.scene import Motion
+from vppsim.spec.study import StudySpec
+
+RADIUS = 1.0e-3  # m
+CONTACT_ANGLE = math.radians(60.0)  # between the contact normal and the drive axis z
+AMPLITUDE = 20.0e-6  # m: peak overlap u_n = A cos(60°) = 1 % of R
+FREQUENCY = 100.0  # Hz
+TIME_STEP = 1.0e-6  # s
+SAMPLE_INTERVAL = 2.0e-5  # s
+
+
+def relative_difference(reference: np.ndarray, other: np.ndarray) -> float:
+    """max |other - reference| over max |reference|."""
+    return float(np.max(np.abs(other - reference)) / np.max(np.abs(reference)))
+
+
+def single_contact_scene():
+    """A driven sphere below a free sphere of 10^12 times its mass, touching along a normal 60° from z.
+
+    The heavy sphere stands in for a fixed one (the Numba engine pairs no two kinematic bodies). Driven up by
+    A sin(ωt), the contact is loaded with u_t/u_n = tan 60° = 1.73: k_s u_t = 0.43 k_n u_n exceeds
+    tan(0.3) k_n u_n = 0.31 k_n u_n, so it slides while loading, sticks and reverses while unloading, and
+    opens in the lower half cycle.
+    """
+    normal = np.array([math.sin(CONTACT_ANGLE), 0.0, math.cos(CONTACT_ANGLE)])
+    positions = np.array([-2.0 * RADIUS * normal, [0.0, 0.0, 0.0]])
+    scene = granular_scene(positions, RADIUS, friction_angle=0.3, motion=np.array([Motion.DRIVEN, Motion.FREE]))
+    scene.masses[1] *= 1.0e12
+    return scene
+
+
+def drive_protocol(amplitude: float, frequency: float, sample_interval: float, time_step: float) -> Protocol:
+    """No fill, no pressure, one drive cycle; no damping, no gravity."""
+    return Protocol(
+        fill=None,
+        pressurise=PressuriseStage(
+            underpressure=0.0, ramp_time=0.0, hold_time=0.0, hold_kinetic_energy_ratio=1e-4, hold_max_time=0.0
+        ),
+        oscillate=OscillateStage(amplitude=amplitude, frequency=frequency, cycles=1, sample_interval=sample_interval),
+        gravity=0.0,
+        gravity_in_drive=False,
+        numerics=Numerics(
+            time_step_safety=0.3,
+            time_step=time_step,
+            force_time_step=False,
+            local_damping=0.0,
+            neighbour_skin=0.5,
+            threads=1,
+            max_overlap_ratio=0.05,
+        ),
+    )
+
+
+def numba_drive_histories(scene, protocol: Protocol) -> dict[str, np.ndarray]:
+    """One drive cycle on the Numba Simulation, sampled like the backends: reaction force and ledger terms."""
+    oscillate = protocol.oscillate
+    dt = protocol.numerics.time_step
+    simulation = Simulation(scene, time_step=dt, local_damping=0.0, skin=0.5 * RADIUS, threads=1)
+    simulation.controls.drive_amplitude = oscillate.amplitude
+    simulation.controls.drive_omega = 2.0 * math.pi * oscillate.frequency
+    steps_per_sample = int(round(oscillate.sample_interval / dt))
+    samples = int(round(1.0 / (oscillate.frequency * dt))) // steps_per_sample
+    rows = {"force": [], "elastic_energy": [], "friction_dissipation": [], "drive_work": []}
+    for sample in range(samples + 1):
+        if sample:
+            simulation.advance(steps_per_sample)
+        ledger = simulation.ledger()
+        rows["force"].append(simulation.drive_reaction())
+        for name in ("elastic_energy", "friction_dissipation", "drive_work"):
+            rows[name].append(getattr(ledger, name))
+    return {name: np.asarray(values) for name, values in rows.items()}
+
+
+@pytest.mark.yade
+def test_single_contact_loading_sliding_reversal_agrees_with_numba(yade_backend):
+    scene = single_contact_scene()
+    protocol = drive_protocol(AMPLITUDE, FREQUENCY, SAMPLE_INTERVAL, TIME_STEP)
+    numba = numba_drive_histories(scene, protocol)
+    yade = yade_backend.run(scene, protocol)
+
+    assert yade.completed, yade.failure
+    assert set(yade.series) == set(HISTORY_VARIABLES)
+    drive = yade.stage == STAGE_CODES["oscillate"]
+    assert np.count_nonzero(drive) == numba["force"].shape[0]
+    force = yade.series["force"][drive]
+    # the path really loads, slides, reverses and opens
+    peak = int(np.argmax(numba["force"]))
+    assert numba["force"][peak] > 5.0
+    assert numba["friction_dissipation"][-1] > 0.1 * numba["elastic_energy"][peak]
+    assert np.all(numba["force"][-50:] == 0.0)
+    assert relative_difference(numba["force"], force) < 0.01
+    assert relative_difference(numba["elastic_energy"], yade.series["elastic_energy"][drive]) < 0.01
+    # the ratcheting correction (module docstring) shows amplified here; still close
+    assert relative_difference(numba["friction_dissipation"], yade.series["friction_dissipation"][drive]) < 0.02
+
+
+def foil_inflation_spec() -> StudySpec:
+    """A short foil envelope (111 spheres), no granules, ends held, inflated by a 2 kPa overpressure."""
+    return StudySpec(
+        geometry=dict(envelope_radius=0.004, envelope_height=0.008, foil_sphere_radius=0.0005, foil_thickness=0.001),
+        granules=dict(count="none"),
+        loading=dict(underpressure=-2000.0, ramp_time=0.002, hold_time=0.004, hold_max_time=0.004),
+        excitation=dict(cycles=1, frequency=2000.0, amplitude=1e-7),
+    )
+
+
+@pytest.mark.yade
+def test_foil_only_inflation_agrees_with_numba(yade_backend):
+    spec = foil_inflation_spec()
+    scene = build_scene(spec)
+    protocol = build_protocol(spec)
+    numba = get_backend("numba").run(scene, protocol)
+    yade = yade_backend.run(scene, protocol)
+
+    assert yade.completed, yade.failure
+    np.testing.assert_allclose(yade.time, numba.time, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(yade.stage, numba.stage)
+    pressurise = numba.stage == STAGE_CODES["pressurise"]
+    radius = scene.lattice.s_rm
+
+    def radial_displacement(result):
+        """Mean radial displacement of the envelope from its volume, r (sqrt(V/V0) - 1) [m]."""
+        volume = result.series["envelope_volume"][pressurise]
+        return radius * (np.sqrt(volume / result.series["envelope_volume"][0]) - 1.0)
+
+    assert np.max(np.abs(radial_displacement(numba))) > 1e-6
+    assert relative_difference(radial_displacement(numba), radial_displacement(yade)) < 0.01
+    assert relative_difference(numba.series["force"][pressurise], yade.series["force"][pressurise]) < 0.01
+    np.testing.assert_allclose(yade.series["underpressure"], numba.series["underpressure"], rtol=0, atol=1e-9)
+    assert yade.attrs["backend"] == "yade" and yade.attrs["yade_version"]
+    assert yade.attrs["time_step"] == pytest.approx(numba.attrs["time_step"], rel=1e-15)
+
+
+def test_capabilities_leave_out_hertz_mindlin_and_the_rigid_cylinder():
+    capabilities = YadeBackend().capabilities()
+    assert "hertz_mindlin" not in capabilities.effects
+    assert "cylinder_wall" not in capabilities.effects
+    assert {"granular_contact", "friction", "foil_links", "pressure", "drive"} <= capabilities.effects
+
+
+def test_a_rigid_cylinder_is_refused_before_yade_runs():
+    scene = granular_scene([[0.0, 0.0, 0.002]], RADIUS, planes=[plane(0.0)], cylinder_radius=0.005)
+    protocol = drive_protocol(AMPLITUDE, FREQUENCY, SAMPLE_INTERVAL, TIME_STEP)
+    with pytest.raises(UnsupportedEffect, match="cylinder_wall"):
+        YadeBackend(executable="no-such-yade").run(scene, protocol)
+
+
+def test_an_inclined_wall_is_refused():
+    tilted = plane(0.0, normal=(0.0, math.sin(0.2), math.cos(0.2)))
+    scene = granular_scene([[0.0, 0.0, 0.002]], RADIUS, planes=[tilted])
+    protocol = drive_protocol(AMPLITUDE, FREQUENCY, SAMPLE_INTERVAL, TIME_STEP)
+    with pytest.raises(UnsupportedEffect, match="not along x, y or z"):
+        YadeBackend(executable="no-such-yade").run(scene, protocol)
+
+
+def test_filling_a_foil_envelope_is_refused():
+    spec = StudySpec(
+        geometry=dict(envelope_radius=0.004, envelope_height=0.008, foil_sphere_radius=0.0005, foil_thickness=0.001),
+        granules=dict(radius=0.001),
+    )
+    with pytest.raises(UnsupportedEffect, match="fill tube"):
+        YadeBackend(executable="no-such-yade").run(build_scene(spec), build_protocol(spec))
+
+
+def test_a_missing_yade_names_the_install_command():
+    message = YadeBackend(executable="no-such-yade").availability()
+    assert message is not None and INSTALL_COMMAND in message
