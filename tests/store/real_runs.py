@@ -1,0 +1,52 @@
+"""Real runs of the quick study, shrunk by overrides to seconds, through the `vppsim run` command.
+
+Every caller hands the same session-wide results root to :func:`tiny_run`, so the store's reuse of finished runs
+(an identical request gives the same run id) makes each distinct run happen once per test session, whichever
+test folder asks first.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+REPOSITORY = Path(__file__).resolve().parents[2]
+QUICK_STUDY = REPOSITORY / "studies" / "quick.yaml"
+VPPSIM = Path(sys.executable).with_name("vppsim")
+
+#: The quick study shrunk to ~10 s of CPU: 40 granules in a lower envelope, a short fill and hold, two drive cycles
+#: at 100 Hz, and three particle snapshots over the drive.
+TINY_OVERRIDES: tuple[str, ...] = (
+    "excitation.cycles=2",
+    "excitation.frequency=100",
+    "granules.count=40",
+    "geometry.envelope_height=0.012",
+    "stages.fill.max_time=0.04",
+    "loading.ramp_time=0.005",
+    "loading.hold_max_time=0.01",
+    "output.snapshot_frames=3",
+)
+
+
+def vppsim_command(results_root: Path, *overrides: str, study: Path = QUICK_STUDY) -> list[str]:
+    """argv of `vppsim run STUDY --out RESULTS_ROOT --no-progress OVERRIDES...`."""
+    return [str(VPPSIM), "run", str(study), "--out", str(results_root), "--no-progress", *overrides]
+
+
+def run_environment() -> dict[str, str]:
+    """Environment of a child run: two engine threads, as on the shared test machines."""
+    return {**os.environ, "NUMBA_NUM_THREADS": "2"}
+
+
+def tiny_run(results_root: Path, *overrides: str, timeout: float = 600.0) -> Path:
+    """Run (or reuse) the tiny quick study plus ``overrides`` into ``results_root``; return its run directory."""
+    completed = subprocess.run(
+        vppsim_command(results_root, *TINY_OVERRIDES, *overrides),
+        capture_output=True, text=True, timeout=timeout, env=run_environment(), cwd=REPOSITORY,
+    )
+    assert completed.returncode == 0, f"vppsim run failed:\n{completed.stdout}\n{completed.stderr}"
+    # The command prints "finished: DIR" or "reused finished run: DIR" on its first line.
+    first_line = completed.stdout.splitlines()[0]
+    return Path(first_line.split(": ", 1)[1].strip())
