@@ -190,3 +190,17 @@ def test_filling_a_foil_envelope_is_refused():
 def test_a_missing_yade_names_the_install_command():
     message = YadeBackend(executable="no-such-yade").availability()
     assert message is not None and INSTALL_COMMAND in message
+
+
+@pytest.mark.yade
+def test_benchmark_reports_the_numba_bench_keys_and_a_rate(yade_backend):
+    from vppsim.engine.yade.bench import benchmark_yade
+
+    entry = benchmark_yade("column", 1, 20, granules=300)
+    assert set(entry) == {
+        "scene", "backend", "threads", "particles", "steps", "wall_time", "particle_steps_per_second", "note"
+    }
+    assert entry["backend"] == "yade" and entry["particles"] == 300 and entry["threads"] == 1
+    assert entry["particle_steps_per_second"] == pytest.approx(300 * 20 / entry["wall_time"])
+    with pytest.raises(ValueError, match="column"):
+        benchmark_yade("table1", 1, 20)
