@@ -325,6 +325,9 @@ class RunWriter:
         """Remove the previous attempt's outputs, the DONE marker first so no reader sees a stale 'finished'."""
         for name in (DONE_MARKER, RUN_FILE, SNAPSHOT_FILE, STATUS_FILE, HEARTBEAT_FILE):
             (self.directory / name).unlink(missing_ok=True)
+        # A process killed in the middle of an atomic write leaves its temporary file behind.
+        for temporary in self.directory.glob(".*.tmp"):
+            temporary.unlink(missing_ok=True)
         self.log(f"previous attempt ({previous.value}) discarded; starting again")
 
     def log(self, message: str) -> None:
