@@ -42,7 +42,10 @@ from vppsim.spec.study import FoilSpec, GeometrySpec
 
 FIRST_ROW = 2  # the paper's loop starts the height index at j = 2
 FLOOR_RELATIVE_TOLERANCE = 1e-9  # floor(x) counts x within this relative distance below an integer as that integer
-MEMBRANE_EQUIVALENT_FACTOR = 1.0  # E_kf / (Eq 2 value) for 'membrane-equivalent'; to be calibrated (issue 4)
+#: E_kf / (Eq 2 value) for 'membrane-equivalent': the net has one link line per 4 r_kf but each link is 2 r_kf long,
+#: so its membrane stiffness is k_n / 2; doubling k_n makes it E_f t_f (derivation and measurements: see
+#: membrane_equivalent_modulus).
+MEMBRANE_EQUIVALENT_FACTOR = 2.0
 
 
 def floor_with_tolerance(value: float) -> int:
@@ -216,12 +219,42 @@ def paper_modulus(foil: FoilSpec, geometry: GeometrySpec) -> float:
 def membrane_equivalent_modulus(
     foil: FoilSpec, geometry: GeometrySpec, factor: float = MEMBRANE_EQUIVALENT_FACTOR
 ) -> float:
-    """E_kf [Pa] that gives the sphere net the membrane stiffness E_f t_f of the real foil.
+    """E_kf [Pa] that gives the sphere net the membrane stiffness E_f t_f of the real foil: 2 × Eq 2.
 
-    For now Eq 2 times ``factor`` (default MEMBRANE_EQUIVALENT_FACTOR = 1, i.e. the paper's value). The factor
-    is to be calibrated by the inflation test (issue 4): a foil cylinder under internal overpressure p, whose
-    radial displacement should be the thin-shell u = p r² / (E_f t_f); with factor 1, the calibrated factor
-    is the net's u divided by that (the net's stiffness scales with E_kf).
+    Derivation. A link has k_n = E_kf r_kf (foil_link_law), so Eq 2 gives k_n = E_f t_f. Circumferential links
+    exist only on the odd rows (the even rows hold spheres at odd columns only, never two neighbours), so the
+    net carries hoop tension in complete rings spaced 4 r_kf apart, each made of links 2 r_kf long. A hoop
+    strain ε stretches each link by 2 r_kf ε, so the ring tension is T = 2 r_kf k_n ε and the hoop force per
+    unit height is N_θ = T / (4 r_kf) = (k_n / 2) ε. The same count holds along the height (height links on the
+    odd columns only, one line per 4 r_kf of circumference, 2 r_kf long). The net's membrane stiffness is
+    therefore k_n / 2 = E_f t_f / 2 with Eq 2: half the foil's. Eq 2 counts the factor 2 for the
+    through-thickness size (t_f / 2 r_kf) but the net's vacancies cost another 2. This rule uses
+    factor = MEMBRANE_EQUIVALENT_FACTOR = 2, so k_n = 2 E_f t_f and the membrane stiffness is E_f t_f in both
+    directions. (The net has no in-plane shear stiffness from k_n: a square net without diagonals; see below.)
+
+    Check (benchmarks/foil_inflation.py, tests/physics/test_physics_foil_inflation.py). A foil-only cylinder,
+    ends held, internal overpressure 1 kPa: thin-shell theory u = p s_rm² / (E_f t_f). Lattice prediction for
+    the mean radial displacement of a mid-height ring: u_net / u = (E_f t_f / k_n) · 2 cos(π/n_kfc) ·
+    (2⌊n_kfc/2⌋/n_kfc) (the cell area 16 r_kf² cos(φ/2) and the 1/n_kfc seam deficit of the load). Measured
+    (ring mean / u, three mid-height rings):
+
+    ===========================================  =======  =========  =====================  =========
+    envelope (r_kf = 0.4 mm unless stated)       rule     predicted  measured               bending
+    ===========================================  =======  =========  =====================  =========
+    s_r 6.12 mm, n_kfc 48 (even), s_h 24 mm      paper    1.9957     1.9960                 0
+    same                                         membr.   0.9979     0.9979                 0
+    s_r 6 mm, n_kfc 47 (odd), s_h 24 mm          paper    1.9531     1.9520                 1
+    same                                         membr.   0.9765     0.9761                 1
+    Table 1, n_kfc 125 (slow test)               paper    1.9834     1.9829                 1
+    same                                         membr.   0.9917     0.9917                 1
+    ===========================================  =======  =========  =====================  =========
+
+    So Eq 2 on this lattice makes the foil half as stiff as E_f t_f (ratio 2); membrane-equivalent gives 1
+    within the seam deficit (1/n_kfc). Caveat, odd n_kfc without bending springs (bending_factor 0): the seam
+    leaves a lateral resultant p · 8 r_kf² per ring (tests/physics/test_physics_pressure.py), and a net whose
+    spheres rotate freely has no in-plane shear stiffness (rotations relax the link shear springs), so that
+    resultant shears the free cylinder sideways: at 1 kPa the mid-height ring of the n_kfc = 47 cylinder
+    moved hundreds of u sideways and never settled (see the test). Granules or bending springs hold it.
     """
     return factor * paper_modulus(foil, geometry)
 
