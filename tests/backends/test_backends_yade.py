@@ -10,6 +10,7 @@ of large terms while the contact slides, shows it amplified.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -117,6 +118,48 @@ def test_single_contact_loading_sliding_reversal_agrees_with_numba(yade_backend)
     assert relative_difference(numba["elastic_energy"], yade.series["elastic_energy"][drive]) < 0.01
     # the ratcheting correction (module docstring) shows amplified here; still close
     assert relative_difference(numba["friction_dissipation"], yade.series["friction_dissipation"][drive]) < 0.02
+
+
+@pytest.mark.yade
+def test_free_sphere_bouncing_on_a_plate_agrees_with_numba(yade_backend):
+    """Gravity, local damping, a wall contact with friction and spin: the ledger terms of both backends.
+
+    Yade books the damping work as dt λ Σ|F_i||v_i| (half-step velocities), the Numba engine as the exact work
+    of the damping force; they differ by O(dt), here 0.6 %.
+    """
+    scene = granular_scene(
+        [[0.0, 0.0, 1.05 * RADIUS]], RADIUS, friction_angle=0.3, planes=[plane(0.0)], gravity=9.81,
+        local_damping=True, velocities=np.array([[0.05, 0.0, -0.1]]),
+    )
+    dt, duration = 2.0e-7, 4.0e-3
+    protocol = drive_protocol(1e-9, 1e4, SAMPLE_INTERVAL, dt)
+    protocol = dataclasses.replace(
+        protocol,
+        pressurise=PressuriseStage(0.0, 0.0, duration, 1e-30, duration),
+        gravity=9.81,
+        gravity_in_drive=True,
+        numerics=dataclasses.replace(protocol.numerics, local_damping=0.2),
+    )
+    simulation = Simulation(scene, time_step=dt, local_damping=0.2, skin=0.5 * RADIUS, threads=1)
+    simulation.controls.gravity_z = -9.81
+    names = ("kinetic_energy", "friction_dissipation", "damping_dissipation", "gravity_work")
+    steps_per_sample = 4 * int(round(SAMPLE_INTERVAL / dt))  # the backends sample pressurise at 4 intervals
+    numba = {name: [] for name in names}
+    total_steps = math.ceil(duration / dt - 1e-9)
+    for done in range(0, total_steps, steps_per_sample):
+        simulation.advance(min(steps_per_sample, total_steps - done))
+        ledger = simulation.ledger()
+        for name in names:
+            numba[name].append(getattr(ledger, name))
+    yade = yade_backend.run(scene, protocol)
+
+    assert yade.completed, yade.failure
+    # the hold's last sample is replaced by the drive's first, taken at the same instant
+    hold = np.flatnonzero(yade.stage == STAGE_CODES["pressurise"])
+    hold = np.append(hold, hold[-1] + 1)
+    assert numba["friction_dissipation"][-1] > 0.0
+    for name in names:
+        assert relative_difference(np.asarray(numba[name]), yade.series[name][hold]) < 0.01, name
 
 
 def foil_inflation_spec() -> StudySpec:
