@@ -1,0 +1,104 @@
+"""The cost frontier figure: error against wall time for every rung of an accuracy ladder.
+
+matplotlib is imported here only (Agg backend, no display needed).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from vppsim.accuracy.study import AccuracyTable
+
+#: Errors of exactly zero (the reference) are drawn at this floor so a log axis can show them.
+ERROR_FLOOR = 1e-4
+
+
+def plot_cost_frontier(table: AccuracyTable, path: Path | str) -> Path:
+    """Write a log–log plot of relative error (E_d and peak force) against wall time [s] to ``path`` (PNG).
+
+    The reference rung sits at the error floor; the tolerance is a dashed line; the recommended rung is
+    circled. The cycle-to-cycle scatter of E_d of the reference (relative) is drawn dotted: errors below it
+    are not resolved by the run length.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [row for row in table.rows if row.completed and math.isfinite(row.wall_time)]
+    figure, axes = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    for name, marker, label in (
+        ("dissipated_energy_error", "o", "dissipated energy per cycle"),
+        ("peak_force_error", "s", "peak force"),
+    ):
+        times = [row.wall_time for row in rows]
+        errors = [max(getattr(row, name), ERROR_FLOOR) for row in rows]
+        axes.plot(times, errors, marker=marker, linestyle="-", label=label)
+    for row in rows:
+        axes.annotate(
+            row.label.split("=", 1)[-1],
+            (row.wall_time, max(row.worst_error, ERROR_FLOOR)),
+            textcoords="offset points",
+            xytext=(4, 4),
+            fontsize=8,
+        )
+    axes.axhline(table.tolerance, color="black", linestyle="--", linewidth=1, label=f"tolerance {table.tolerance:g}")
+    reference = table.reference
+    if reference.completed and reference.dissipated_energy:
+        scatter = reference.dissipated_energy_std / abs(reference.dissipated_energy)
+        if scatter > 0:
+            axes.axhline(scatter, color="grey", linestyle=":", linewidth=1, label="cycle-to-cycle scatter of E_d")
+    if table.recommended is not None:
+        chosen = table.row(table.recommended)
+        axes.plot(
+            [chosen.wall_time], [max(chosen.worst_error, ERROR_FLOOR)], marker="o", markersize=14,
+            markerfacecolor="none", markeredgecolor="red", linestyle="none", label="cheapest within tolerance",
+        )
+    axes.set_xscale("log")
+    axes.set_yscale("log")
+    axes.set_xlabel("wall time of the run [s]")
+    axes.set_ylabel("relative error against the finest rung")
+    axes.set_title(f"{table.study}: cost frontier along {table.field}", fontsize=10)
+    axes.legend(fontsize=8)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path
+
+
+def plot_rate_dependence(points, path: Path | str, *, study: str = "") -> Path:
+    """Write E_d per cycle [mJ] (± cycle-to-cycle std) against the inertial number I (log x) to ``path``,
+    each point labelled with its drive frequency; the quasi-static bound I = 1e-3 is dashed.
+    ``points``: :class:`vppsim.accuracy.rate.RatePoint` sequence."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    done = [point for point in points if point.completed]
+    figure, axes = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    axes.errorbar(
+        [point.inertial_number for point in done],
+        [1e3 * point.dissipated_energy for point in done],
+        yerr=[1e3 * point.dissipated_energy_std for point in done],
+        marker="o",
+        capsize=3,
+    )
+    for point in done:
+        axes.annotate(
+            f"{point.frequency:g} Hz", (point.inertial_number, 1e3 * point.dissipated_energy),
+            textcoords="offset points", xytext=(4, 4), fontsize=8,
+        )
+    axes.axvline(1e-3, color="grey", linestyle="--", linewidth=1, label="I = 1e-3 (quasi-static below)")
+    axes.set_xscale("log")
+    axes.set_xlabel("inertial number I = γ̇ d √(ρ/p)  (ρ with mass scaling)")
+    axes.set_ylabel("dissipated energy per cycle [mJ]")
+    axes.set_title(f"{study}: rate dependence of the loop", fontsize=10)
+    axes.legend(fontsize=8)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path
