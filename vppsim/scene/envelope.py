@@ -245,8 +245,8 @@ def membrane_equivalent_modulus(
     same                                         membr.   0.9979     0.9979                 0
     s_r 6 mm, n_kfc 47 (odd), s_h 24 mm          paper    1.9531     1.9520                 1
     same                                         membr.   0.9765     0.9761                 1
-    Table 1, n_kfc 125 (slow test)               paper    1.9834     1.9829                 1
-    same                                         membr.   0.9917     0.9917                 1
+    Table 1, n_kfc 125, r_kf 0.25 mm (slow)      paper    1.9834     1.9798                 1
+    same                                         membr.   0.9917     0.9906                 1
     ===========================================  =======  =========  =====================  =========
 
     So Eq 2 on this lattice makes the foil half as stiff as E_f t_f (ratio 2); membrane-equivalent gives 1
