@@ -1,6 +1,6 @@
 """vppsim.analysis: loop metrics of runs and measured loops (pure functions; no plotting, no numba)."""
 
-from vppsim.analysis.catalog import RunListing, list_runs, metrics_for_file, provenance
+from vppsim.analysis.catalog import RunListing, format_run_table, list_runs, metrics_for_file, provenance
 from vppsim.analysis.loops import (
     CYCLE_VARIABLES,
     LoopDataError,
@@ -28,6 +28,7 @@ __all__ = [
     "cycle_metrics",
     "cycle_metrics_from_arrays",
     "drive_underpressure",
+    "format_run_table",
     "list_runs",
     "loop_area",
     "metrics_for_file",
