@@ -12,6 +12,7 @@ import re
 from pathlib import Path
 
 import xarray as xr
+from ruamel.yaml import YAML, YAMLError
 
 from vppsim import __version__
 from vppsim.analysis.catalog import provenance
@@ -21,6 +22,7 @@ from vppsim.analysis.loops import (
     LoopDataError,
     cycle_metrics,
     drive_underpressure,
+    oscillation_samples,
     steady_cycle_mask,
     steady_state_statistics,
 )
@@ -96,11 +98,32 @@ def _run_label(dataset: xr.Dataset, path: Path, underpressure: float) -> str:
     return f"{study} · {pressure} · {path.parent.name[:8]}"
 
 
+def requested_underpressure(dataset: xr.Dataset) -> float:
+    """loading.underpressure [Pa] of the spec stored in a run dataset (NaN when absent or unreadable)."""
+    try:
+        spec = YAML(typ="safe").load(str(dataset.attrs.get("spec", "")))
+        return float(spec["loading"]["underpressure"])
+    except (YAMLError, TypeError, KeyError, ValueError):
+        return math.nan
+
+
+def run_underpressure(dataset: xr.Dataset) -> float:
+    """The underpressure [Pa] a run is shown at: the median during the drive, or, for a run stopped before the
+    drive (a killed or still running one), the underpressure its spec asks for, not the 0 Pa of its filling."""
+    try:
+        oscillation_samples(dataset)
+    except LoopDataError:
+        requested = requested_underpressure(dataset)
+        if math.isfinite(requested):
+            return requested
+    return drive_underpressure(dataset)
+
+
 def load_run(path: Path) -> RunView:
     """Read one run.nc into memory and compute its cycle metrics (None, with a note, when it has no full cycle)."""
     with xr.open_dataset(path) as opened:
         dataset = opened.load()
-    underpressure = drive_underpressure(dataset)
+    underpressure = run_underpressure(dataset)
     note = str(dataset.attrs.get("failure", ""))
     if int(dataset.attrs.get("completed", 0)) != 1:
         note = f"incomplete run{': ' + note if note else ''}"

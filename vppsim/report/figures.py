@@ -15,6 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import ListedColormap, Normalize
 from matplotlib.cm import ScalarMappable
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from vppsim.analysis.loops import LoopDataError, oscillation_samples, steady_cycle_mask
 from vppsim.engine.result import STAGE_NAMES
@@ -114,7 +115,13 @@ def hysteresis_loops(runs: list[RunView]) -> Figure:
     axes.axvline(0.0, color="0.6", linewidth=0.5)
     axes.set_xlabel("displacement [mm]")
     axes.set_ylabel("force on the drive [N]")
-    axes.set_title("Hysteresis loops (bold: steady cycles, faded: transient cycles)")
+    all_steady = all(
+        run.metrics is None or bool(run.metrics["steady"].attrs.get("steady_state_reached", 0)) for run in runs
+    )
+    # Without a steady state, the metrics average the last cycles: say which cycles the bold ones are.
+    bold = "steady cycles" if all_steady else "steady cycles (the last ones where no steady state)"
+    figure.suptitle("Hysteresis loops")
+    axes.set_title(f"bold: {bold}; faded: earlier cycles", fontsize="small", color="0.3")
     if drawn == 0:
         axes.text(0.5, 0.5, "no oscillation recorded", transform=axes.transAxes, ha="center", color="0.5")
     elif len(runs) <= 8:
@@ -142,6 +149,7 @@ def dissipated_energy_per_cycle(runs: list[RunView]) -> Figure:
         if np.isfinite(ledger).any():
             axes.plot(cycles, ledger, "--", color=colour, linewidth=0.9)
     axes.set_xlabel("cycle")
+    axes.xaxis.set_major_locator(MaxNLocator(integer=True))
     axes.set_ylabel("dissipated energy per cycle [mJ]")
     axes.set_title("Loop area (solid, filled = steady) and ledger dissipation (dashed)")
     axes.set_ylim(bottom=0.0)
@@ -151,7 +159,10 @@ def dissipated_energy_per_cycle(runs: list[RunView]) -> Figure:
 
 
 def underpressure_trends(runs: list[RunView]) -> Figure:
-    """Steady dissipated energy, secant stiffness and loss factor vs underpressure (mean ± std of steady cycles)."""
+    """Steady dissipated energy, secant stiffness and loss factor vs underpressure (mean ± std of steady cycles).
+
+    Markers take the underpressure colour of the other figures; a hollow marker is a run without a steady state,
+    whose last cycles stand in for it."""
     panels = (
         ("dissipated_energy", MILLIJOULE, "dissipated energy per cycle [mJ]"),
         ("secant_stiffness", 1e-3, "secant stiffness [kN/m]"),
@@ -159,7 +170,9 @@ def underpressure_trends(runs: list[RunView]) -> Figure:
     )
     figure = new_figure(10.5, 3.6)
     analysed = sorted((run for run in runs if run.metrics is not None), key=lambda run: run.underpressure)
+    norm, colour_map = _colour_scale(analysed)
     pressures = np.array([run.underpressure * KILOPASCAL for run in analysed])
+    reached = [bool(run.metrics["steady"].attrs.get("steady_state_reached", 0)) for run in analysed]
     for position, (name, scale, label) in enumerate(panels, start=1):
         axes = figure.add_subplot(1, len(panels), position)
         means, deviations = [], []
@@ -167,11 +180,16 @@ def underpressure_trends(runs: list[RunView]) -> Figure:
             values = run.metrics[name].values[steady_cycle_mask(run.metrics)] * scale
             means.append(values.mean())
             deviations.append(values.std(ddof=1) if values.size > 1 else 0.0)
-        axes.errorbar(pressures, means, yerr=deviations, marker="o", capsize=3, color="C0")
+        axes.plot(pressures, means, color="0.6", linewidth=1.0, zorder=1)
+        for run, pressure, mean, deviation, steady in zip(analysed, pressures, means, deviations, reached):
+            colour = _run_colour(run, norm, colour_map)
+            axes.errorbar(pressure, mean, yerr=deviation, marker="o", markersize=7, capsize=3, color=colour,
+                          markerfacecolor=colour if steady else "white", markeredgewidth=1.5, zorder=2)
         axes.set_xlabel("underpressure [kPa]")
         axes.set_ylabel(label)
         axes.grid(alpha=0.3)
-    figure.suptitle("Steady-state loop metrics vs underpressure (mean ± std over steady cycles)")
+    note = "" if all(reached) else "; hollow: no steady state, last cycles"
+    figure.suptitle(f"Steady-state loop metrics vs underpressure (mean ± std over steady cycles{note})")
     return figure
 
 
