@@ -59,3 +59,8 @@ def sleep_forever(pid_path: str) -> None:
     Path(pid_path).write_text(str(os.getpid()))
     while True:
         time.sleep(1)
+
+
+async def exit_process() -> None:
+    """Ends the worker process at once (a coroutine, so that Dask's client.run can fire it without waiting)."""
+    os._exit(1)
