@@ -1,0 +1,126 @@
+"""The quick damper end to end through ``run_study``: no granule escapes, closed loops, energy closure, E_d(p).
+
+The default tests run a *reduced* quick study (REDUCED_OVERRIDES: 2 drive cycles, a shorter fill quiet time and
+pressure hold) at two underpressures, 0 and 0.09 MPa, shared by all tests of the module through one fixture.
+The slow test runs the full quick study (5 cycles) over 0, 0.03, 0.06, 0.09 MPa and three seeds at 0.06 MPa.
+
+What each number means (run.nc, vppsim.analysis.loops):
+* ``escaped_granules``: granules whose centre is outside the envelope's radial extent or beyond the plates;
+* ``dissipated_energy``: the loop area ∮ F dx of a cycle [J]; ``cycle_drive_work``: the drive's work over the
+  same cycle from the energy ledger. On a closed loop the two agree (the force history returns to its start);
+* ``energy_residual``: cumulative work in − (stored + dissipated) [J]; over the drive stage its change is the
+  ledger's closure error.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from vppsim.engine.result import STAGE_CODES
+from vppsim.pipeline import run_study
+from vppsim.spec.load import load_spec
+
+QUICK = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
+
+#: Shrinks the quick study to about a third of its cost: 2 cycles instead of 5, the fill's quiet time halved,
+#: the pressure held at most 0.02 s after the ramp (the equilibrium criterion is rarely met before anyway).
+REDUCED_OVERRIDES = (
+    "excitation.cycles=2",
+    "stages.fill.quiet_time=0.005",
+    "loading.hold_max_time=0.02",
+    "numerics.threads=1",
+)
+REDUCED_PRESSURES = (0.0, 0.09e6)
+
+
+def run_quick(results_root: Path, underpressure: float, overrides=(), seed: int = 1) -> xr.Dataset:
+    """Run (or reuse) the quick study at ``underpressure`` [Pa] and return its run.nc, loaded."""
+    spec = load_spec(QUICK, [*overrides, f"loading.underpressure={underpressure!r}", f"numerics.seed={seed}"])
+    outcome = run_study(spec, results_root=results_root)
+    assert outcome.completed, outcome.failure
+    with xr.open_dataset(outcome.directory / "run.nc") as dataset:
+        return dataset.load()
+
+
+@pytest.fixture(scope="module")
+def reduced_runs(tmp_path_factory) -> dict[float, xr.Dataset]:
+    """The reduced quick study at 0 and 0.09 MPa (seed 1), keyed by underpressure [Pa]."""
+    root = tmp_path_factory.mktemp("reduced-quick")
+    return {pressure: run_quick(root, pressure, REDUCED_OVERRIDES) for pressure in REDUCED_PRESSURES}
+
+
+def stage_mask(dataset: xr.Dataset, name: str) -> np.ndarray:
+    return dataset["stage"].values == STAGE_CODES[name]
+
+
+def oscillation_change(dataset: xr.Dataset, name: str) -> float:
+    """Change of the cumulative ledger variable ``name`` [J] over the oscillation stage (last fill/pressurise
+    sample before it to its last sample)."""
+    values = dataset[name].values
+    oscillating = np.flatnonzero(stage_mask(dataset, "oscillate"))
+    return float(values[oscillating[-1]] - values[oscillating[0] - 1])
+
+
+def test_no_granule_escapes_at_009_mpa(reduced_runs):
+    """At 0.09 MPa escaped_granules is 0 in every sample of the fill, pressurise and oscillate stages."""
+    dataset = reduced_runs[0.09e6]
+    for stage in ("fill", "pressurise", "oscillate"):
+        in_stage = stage_mask(dataset, stage)
+        assert in_stage.sum() > 5, stage
+        assert int(dataset["escaped_granules"].values[in_stage].max()) == 0, stage
+    assert float(dataset["underpressure"].values[stage_mask(dataset, "oscillate")].min()) == 0.09e6
+    # and the pressure did squeeze the pack: the envelope lost volume while pressurising
+    volume = dataset["envelope_volume"].values
+    assert volume[stage_mask(dataset, "oscillate")][0] < volume[stage_mask(dataset, "fill")][-1]
+
+
+@pytest.mark.parametrize("underpressure", REDUCED_PRESSURES, ids=["0 MPa", "0.09 MPa"])
+def test_loops_are_closed_with_positive_area(reduced_runs, underpressure):
+    """Every cycle: ∮ F dx > 0, and the loop area equals the ledger's drive work over the cycle within 3 %."""
+    dataset = reduced_runs[underpressure]
+    dissipated = dataset["dissipated_energy"].values
+    drive_work = dataset["cycle_drive_work"].values
+    assert dissipated.size == 2
+    assert np.all(dissipated > 0.0)
+    np.testing.assert_allclose(dissipated, drive_work, rtol=0.03)
+
+
+@pytest.mark.parametrize("underpressure", REDUCED_PRESSURES, ids=["0 MPa", "0.09 MPa"])
+def test_energy_residual_over_the_drive_is_below_one_percent(reduced_runs, underpressure):
+    """|Δ energy_residual| over the oscillation stage < 1 % of the drive work over it."""
+    dataset = reduced_runs[underpressure]
+    drive_work = oscillation_change(dataset, "drive_work")
+    residual = oscillation_change(dataset, "energy_residual")
+    assert drive_work > 0.0
+    assert abs(residual) < 0.01 * drive_work
+
+
+def test_dissipation_rises_with_underpressure(reduced_runs):
+    """E_d of the last cycle at 0.09 MPa is more than 3x that at 0 (the granules lock under the foil's pressure)."""
+    at_zero = float(reduced_runs[0.0]["dissipated_energy"].values[-1])
+    at_009 = float(reduced_runs[0.09e6]["dissipated_energy"].values[-1])
+    assert at_009 > 3.0 * at_zero
+
+
+@pytest.mark.slow
+def test_dissipation_per_cycle_rises_over_four_underpressures(tmp_path):
+    """Full quick study (5 cycles, seed 1): mean E_d of the steady cycles strictly rises over 0, 0.03, 0.06, 0.09 MPa,
+    and each step is larger than the seed-to-seed spread measured at 0.06 MPa (seeds 1, 2, 3)."""
+    pressures = (0.0, 0.03e6, 0.06e6, 0.09e6)
+    energies = []
+    for pressure in pressures:
+        dataset = run_quick(tmp_path, pressure)
+        assert int(dataset["escaped_granules"].values.max()) == 0
+        assert abs(oscillation_change(dataset, "energy_residual")) < 0.01 * oscillation_change(dataset, "drive_work")
+        energies.append(float(dataset["dissipated_energy"].values[2:].mean()))
+    seeds = [energies[2]] + [
+        float(run_quick(tmp_path, 0.06e6, seed=seed)["dissipated_energy"].values[2:].mean()) for seed in (2, 3)
+    ]
+    spread = max(seeds) - min(seeds)
+    steps = np.diff(energies)
+    assert np.all(steps > 0.0), energies
+    assert np.all(steps > spread), (energies, seeds)
