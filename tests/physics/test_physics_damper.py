@@ -36,6 +36,9 @@ REDUCED_OVERRIDES = (
 )
 REDUCED_PRESSURES = (0.0, 0.09e6)
 
+#: One worker runs the whole module under `pytest -n 2 --dist loadgroup`, so the shared runs happen once.
+pytestmark = pytest.mark.xdist_group("physics-damper")
+
 
 def run_quick(results_root: Path, underpressure: float, overrides=(), seed: int = 1) -> xr.Dataset:
     """Run (or reuse) the quick study at ``underpressure`` [Pa] and return its run.nc, loaded."""

@@ -19,6 +19,9 @@ from vppsim.scene.envelope import MEMBRANE_EQUIVALENT_FACTOR
 
 _BENCHMARK = Path(__file__).resolve().parents[2] / "benchmarks" / "foil_inflation.py"
 
+#: One worker runs the whole module under `pytest -n 2 --dist loadgroup`, so the shared runs happen once.
+pytestmark = pytest.mark.xdist_group("physics-foil-inflation")
+
 
 def _load_benchmark():
     name = "vppsim_benchmarks_foil_inflation"
