@@ -165,3 +165,12 @@ def test_export_of_a_real_run(real_runs, real_results_root, tmp_path):
     assert set(np.unique(arrays["kind"])) == {0, 1, 2}
     assert arrays["contact_count"][arrays["kind"] == 0].max() >= 1
     assert arrays["friction_dissipation"].max() > 0.0
+    # Per-particle friction work adds up to the run's ledger, less a constant: the share of the granules removed
+    # above the membrane during the fill, which left the particle arrays.
+    with xr.open_dataset(run / SNAPSHOT_FILE) as snapshots, xr.open_dataset(run / "run.nc") as histories:
+        particle_sum = snapshots["friction_dissipation"].values.sum(axis=1)
+        ledger = np.interp(snapshots["frame_time"].values, histories["time"].values,
+                           histories["friction_dissipation"].values)
+    deficit = ledger - particle_sum
+    assert np.all(deficit >= -1e-9 * ledger.max())
+    np.testing.assert_allclose(deficit, deficit[0], atol=1e-6 * ledger.max())

@@ -10,7 +10,9 @@ interface; plain ``xarray.open_dataset`` or ``netCDF4.Dataset`` read it without 
 * ``radius`` (F, N) in m; ``kind`` (F, N) int8 with CF ``flag_values`` / ``flag_meanings``
   (granule, foil, foil_centre: :class:`vppsim.scene.scene.ParticleKind`);
 * ``friction_dissipation`` (F, N) in J, energy dissipated by friction in the particle's contacts since the start
-  of the run (cumulative); ``contact_count`` (F, N) int32, touching neighbours and walls at that instant;
+  of the run (cumulative; summed over particles it is run.nc's ``friction_dissipation`` less the share of granules
+  removed during the fill, which are not in the snapshots); ``contact_count`` (F, N) int32, touching neighbours
+  and walls at that instant;
 * global attributes: CF ``Conventions``/``title``/``history``/``source`` and the run's provenance (study, run id,
   spec hash, seed, backend, vppsim version, ``completed``).
 
