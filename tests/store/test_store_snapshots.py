@@ -174,3 +174,15 @@ def test_results_are_readable_like_any_other_file(synthetic, tmp_path):
     for name in (RUN_FILE, SNAPSHOT_FILE, DONE_MARKER):
         # mkstemp makes owner-only files; the store gives them what open() would (0666 less the umask).
         assert (writer.directory / name).stat().st_mode & 0o777 == 0o666 & ~umask, name
+
+
+def test_the_store_imports_no_plotting_engine_or_analysis():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, vppsim.store; "
+        "print(*(name in sys.modules for name in ('matplotlib', 'numba', 'vppsim.analysis', 'vppsim.engine.numba')))"
+    )
+    output = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert output.split() == ["False", "False", "False", "False"]
