@@ -3,10 +3,12 @@ worker preparation (thread budget, private Numba cache slots) — on local proce
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import sweep_tasks
 
-from vppsim.sweep.executors import DaskExecutor, LocalProcessExecutor
+from vppsim.sweep.executors import ClusterUnreachable, DaskExecutor, LocalProcessExecutor
 from vppsim.sweep.workers import available_cores
 
 
@@ -96,3 +98,15 @@ def test_dask_workers_get_private_cache_slots_and_their_thread_share(dask_execut
     assert all(setting["cache_directory"] == setting["slot"] for setting in settings)
     cores = dask_executor.client.run(available_cores)
     assert all(setting["numba_threads"] == max(1, min(cores.values()) // 2) for setting in settings)
+
+
+def test_an_unreachable_scheduler_is_a_user_error():
+    with pytest.raises(ClusterUnreachable, match="cannot reach the Dask scheduler at tcp://127.0.0.1:9"):
+        DaskExecutor.connect("tcp://127.0.0.1:9", timeout="1s")
+
+
+def test_a_scheduler_file_reaches_its_cluster(dask_cluster, tmp_path):
+    scheduler_file = tmp_path / "scheduler.json"
+    scheduler_file.write_text(json.dumps({"address": dask_cluster.scheduler_address}))
+    with DaskExecutor.connect(scheduler_file=scheduler_file) as executor:
+        assert executor.describe().startswith(f"Dask cluster {dask_cluster.scheduler_address}: 2 worker(s)")

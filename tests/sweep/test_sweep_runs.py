@@ -57,7 +57,8 @@ def test_a_sweep_runs_its_points_and_a_repeat_reuses_them(tmp_path):
     assert [row.outcome for row in first.rows] == [RowOutcome.RAN, RowOutcome.RAN]
     assert all(row.attempts == 1 and row.wall_time > 0 for row in first.rows)
     directories = [row.directory for row in first.rows]
-    assert sorted(path.name for path in (tmp_path / "quick").iterdir()) == sorted(row.point.run_id for row in first.rows)
+    run_ids = sorted(row.point.run_id for row in first.rows)
+    assert sorted(path.name for path in (tmp_path / "quick").iterdir()) == run_ids
     _assert_complete_runs(directories)
     written = [(directory / RUN_FILE).stat().st_mtime_ns for directory in directories]
 
@@ -111,6 +112,9 @@ def test_dask_local_cluster_gives_the_local_executors_metrics(tmp_path, dask_clu
     distributed = _sweep(tmp_path / "dask", TWO_PRESSURES, executor="dask", scheduler=dask_cluster.scheduler_address)
     assert distributed.executor.startswith("Dask cluster tcp://127.0.0.1:")
     assert [row.outcome for row in distributed.rows] == [RowOutcome.RAN, RowOutcome.RAN]
+    own_cluster = _sweep(tmp_path / "dask-local", "loading.underpressure=20e3", executor="dask-local", workers=1)
+    assert [row.outcome for row in own_cluster.rows] == [RowOutcome.RAN]
+    assert _steady_metrics(own_cluster.rows[0].directory) == _steady_metrics(local.rows[0].directory)
     for local_row, dask_row in zip(local.rows, distributed.rows):
         assert local_row.point.run_id == dask_row.point.run_id
         assert _steady_metrics(dask_row.directory) == _steady_metrics(local_row.directory)
@@ -118,7 +122,9 @@ def test_dask_local_cluster_gives_the_local_executors_metrics(tmp_path, dask_clu
             dask_row.directory / RUN_FILE
         ) as actual:
             timings = [name for name in expected.variables if "wall_time" in name]
-            xr.testing.assert_identical(actual.drop_attrs().drop_vars(timings), expected.drop_attrs().drop_vars(timings))
+            xr.testing.assert_identical(
+                actual.drop_attrs().drop_vars(timings), expected.drop_attrs().drop_vars(timings)
+            )
 
 
 def test_a_dask_worker_killed_mid_sweep_does_not_lose_or_corrupt_runs(tmp_path, dask_cluster):

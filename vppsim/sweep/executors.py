@@ -166,17 +166,23 @@ class DaskExecutor:
 
     @classmethod
     def connect(
-        cls, scheduler: str | None = None, scheduler_file: Path | str | None = None, **options: Any
+        cls,
+        scheduler: str | None = None,
+        scheduler_file: Path | str | None = None,
+        *,
+        timeout: str = "20s",
+        **options: Any,
     ) -> DaskExecutor:
-        """Connect to an existing cluster at ``scheduler`` (``tcp://HOST:PORT``) or through its ``scheduler_file``."""
+        """Connect to an existing cluster at ``scheduler`` (``tcp://HOST:PORT``) or through its ``scheduler_file``,
+        giving up after ``timeout`` (a Dask duration)."""
         from distributed import Client
 
         where = scheduler or f"the scheduler file {scheduler_file}"
         try:
             if scheduler_file is not None:
-                client = Client(scheduler_file=str(scheduler_file), timeout="20s")
+                client = Client(scheduler_file=str(scheduler_file), timeout=timeout)
             else:
-                client = Client(scheduler, timeout="20s")
+                client = Client(scheduler, timeout=timeout)
         except (OSError, TimeoutError, ValueError) as error:
             raise ClusterUnreachable(
                 f"cannot reach the Dask scheduler at {where}: {error}. Check that the cluster is running and the "
@@ -190,8 +196,9 @@ class DaskExecutor:
         """Start a Dask LocalCluster on loopback: ``workers`` processes with one thread each."""
         from distributed import Client, LocalCluster
 
+        # ":0": the dashboard (if bokeh is installed) on a free port, never a clash with a running cluster's 8787.
         cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=":0"
         )
         client = Client(cluster)
         return cls(client, owned=(client, cluster), **options)
@@ -249,15 +256,14 @@ class DaskExecutor:
             key = task_of.pop(future)
             if future.status == "finished":
                 outcomes[key] = TaskOutcome(key, value=future.result(), attempts=attempts[key])
-            elif attempts[key] <= retries:
-                pending.add(submit(key))
-                continue
-            else:
+            elif attempts[key] > retries:
                 error = future.exception() if future.status == "error" else RuntimeError(f"task {future.status}")
                 line, details = _describe(error)
                 outcomes[key] = TaskOutcome(key, error=line, details=details, attempts=attempts[key])
             future.release()
-            if on_outcome is not None:
+            if key not in outcomes:
+                pending.add(submit(key))
+            elif on_outcome is not None:
                 on_outcome(outcomes[key])
         return outcomes
 
