@@ -1,11 +1,9 @@
 """The 'yade' backend against the Numba engine on identical small scenes, and its refusals.
 
-Agreement tolerance 1 %: both backends integrate the same laws with the same time step, so on these
-deterministic (non-chaotic) paths they differ only by rounding and by the one documented difference of the
-contact kinematics: Yade's default Ig2 (avoidGranularRatcheting) scales the translational relative velocity of
-a contact by (R_a + R_b)/(R_a + R_b - u_n), an O(u_n/R) ~ 0.5 % change of the shear increment that the Numba
-kernel leaves out. Forces and stored energy stay well inside 1 %; the friction dissipation, a small difference
-of large terms while the contact slides, shows it amplified.
+Agreement tolerance 1 %: both backends integrate the same laws with the same time step (the Numba kernels
+include Yade's avoidGranularRatcheting factor (R_a + R_b)/(R_a + R_b - u_n) on the translational relative
+velocity, and 2R/(2R - u_n) at walls), so on these deterministic (non-chaotic) paths they differ only by
+rounding and by where each books an energy term (Yade's damping and gravity works are its own estimates).
 """
 
 from __future__ import annotations
@@ -24,7 +22,7 @@ from vppsim.engine.yade.backend import INSTALL_COMMAND, YadeBackend
 from vppsim.scene.build import build_protocol, build_scene
 from vppsim.scene.primitives import granular_scene, plane
 from vppsim.scene.protocol import Numerics, OscillateStage, PressuriseStage, Protocol
-from vppsim.scene.scene import Motion
+from vppsim.scene.scene import Motion, ParticleKind
 from vppsim.spec.study import StudySpec
 
 RADIUS = 1.0e-3  # m
@@ -116,8 +114,7 @@ def test_single_contact_loading_sliding_reversal_agrees_with_numba(yade_backend)
     assert np.all(numba["force"][-50:] == 0.0)
     assert relative_difference(numba["force"], force) < 0.01
     assert relative_difference(numba["elastic_energy"], yade.series["elastic_energy"][drive]) < 0.01
-    # the ratcheting correction (module docstring) shows amplified here; still close
-    assert relative_difference(numba["friction_dissipation"], yade.series["friction_dissipation"][drive]) < 0.02
+    assert relative_difference(numba["friction_dissipation"], yade.series["friction_dissipation"][drive]) < 0.01
 
 
 @pytest.mark.yade
@@ -221,13 +218,60 @@ def test_an_inclined_wall_is_refused():
         YadeBackend(executable="no-such-yade").run(scene, protocol)
 
 
-def test_filling_a_foil_envelope_is_refused():
+def granule_rolling_round_the_fill_tube():
+    """(scene, protocol): one granule launched along the inside of the fill tube, above a short foil envelope.
+
+    The granule starts touching the tube (radius s_rm + r_kf) with 0.3 m/s tangential to it: the centripetal
+    load v^2/r ~ 26 g presses it on the tube, it slides while it spins up, bounces along the tube and falls
+    under gravity, so the normal force, the incremental shear carried round with the turning normal, the
+    ratcheting factor, the Coulomb cap and the torque all act. The fill lasts 20 ms; no other granule is there.
+    """
     spec = StudySpec(
         geometry=dict(envelope_radius=0.004, envelope_height=0.008, foil_sphere_radius=0.0005, foil_thickness=0.001),
-        granules=dict(radius=0.001),
+        granules=dict(radius=0.001, count=1),
+        stages=dict(fill=dict(max_time=0.02, quiet_time=0.005)),
+        loading=dict(underpressure=0.0, ramp_time=0.0, hold_time=0.0, hold_max_time=1e-5),
+        excitation=dict(cycles=1, frequency=2000.0, amplitude=1e-7),
     )
-    with pytest.raises(UnsupportedEffect, match="fill tube"):
-        YadeBackend(executable="no-such-yade").run(build_scene(spec), build_protocol(spec))
+    scene = build_scene(spec)
+    granule = scene.n_particles - 1
+    assert scene.kind[granule] == ParticleKind.GRANULE
+    tube_radius = scene.lattice.s_rm + scene.radii[0]
+    positions = scene.positions.copy()
+    positions[granule] = (tube_radius - scene.radii[granule], 0.0, 0.014)
+    velocities = np.zeros_like(positions)
+    velocities[granule] = (0.0, 0.3, 0.0)
+    return dataclasses.replace(scene, positions=positions, velocities=velocities), build_protocol(spec)
+
+
+@pytest.mark.yade
+def test_fill_tube_contact_agrees_with_numba_and_partial_results_are_checkpointed(yade_backend):
+    """The fill tube's law (Python-side in Yade) against the Numba cylinder kernel: measured 1e-7 relative in the
+    kinetic energy and friction dissipation; the gravity work differs by Yade's own estimate of it (2e-4)."""
+    scene, protocol = granule_rolling_round_the_fill_tube()
+    numba = get_backend("numba").run(scene, protocol)
+    partial_results = []
+    yade = yade_backend.run(scene, protocol, checkpoint=partial_results.append)
+
+    assert yade.completed, yade.failure
+    fill = numba.stage == STAGE_CODES["fill"]
+    np.testing.assert_array_equal(yade.stage, numba.stage)
+    # the granule bounces along the tube, touching it at 40 % of the samples, and slides on it
+    assert np.mean(numba.series["contacts"][fill] == 1) > 0.3
+    assert numba.series["friction_dissipation"][fill][-1] > 0.1 * numba.series["kinetic_energy"][0]
+    for name in ("kinetic_energy", "elastic_energy", "friction_dissipation", "damping_dissipation", "gravity_work"):
+        assert relative_difference(numba.series[name][fill], yade.series[name][fill]) < 0.01, name
+    np.testing.assert_array_equal(yade.series["contacts"][fill], numba.series["contacts"][fill])
+
+    # one checkpoint at each stage end at least, each a prefix of the final histories
+    assert len(partial_results) >= 3
+    assert not any(partial.completed for partial in partial_results)
+    assert [partial.stages[-1].name for partial in partial_results[-3:]] == ["fill", "pressurise", "oscillate"]
+    for partial in partial_results:
+        samples = partial.time.shape[0]
+        np.testing.assert_array_equal(partial.time, yade.time[:samples])
+        np.testing.assert_array_equal(partial.series["kinetic_energy"], yade.series["kinetic_energy"][:samples])
+    assert partial_results[-1].time.shape == yade.time.shape
 
 
 def test_a_missing_yade_names_the_install_command():

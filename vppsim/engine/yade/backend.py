@@ -13,9 +13,11 @@ are refused with :class:`~vppsim.engine.backend.UnsupportedEffect` before anythi
   the Numba engine's Hertz-Mindlin kernel, so it would not be the same model;
 * ``cylinder_wall``: Yade has no rigid cylinder whose inside is the contact side; facets would make a polygon,
   a different wall;
-* plane walls that are not axis-aligned (Yade's ``Wall`` is a plane normal to x, y or z);
-* filling a foil envelope: the Numba backend pours the granules through a rigid fill tube (a granules-only
-  cylinder continuing the envelope upward), which Yade cannot represent for the same reason as the cylinder.
+* plane walls that are not axis-aligned (Yade's ``Wall`` is a plane normal to x, y or z).
+
+Filling a foil envelope is reproduced: the Numba backend pours the granules through a rigid fill tube (a
+granules-only cylinder of radius s_rm + r_kf continuing the envelope upward, removed after filling); the script
+applies the same contact law to the granules from Python every step (see :func:`fill_tube_record`).
 
 Energy terms come from Yade's ``O.energy`` where Yade books them and are accumulated by the script otherwise;
 see :class:`Recorder` in the script for the mapping. The damping dissipation is Yade's own estimate
@@ -48,7 +50,7 @@ from vppsim.engine.backend import Capabilities, CheckpointSink, StageProgress, U
 from vppsim.engine.result import HISTORY_VARIABLES, RunResult, StageRecord
 from vppsim.errors import UserError
 from vppsim.scene.protocol import Protocol
-from vppsim.scene.scene import EffectSet, Scene
+from vppsim.scene.scene import EffectSet, ParticleKind, Scene
 from vppsim.scene.timestep import critical_time_step
 
 INSTALL_COMMAND = "apt-get install -y yade"
@@ -73,6 +75,9 @@ SUPPORTED_EFFECTS: frozenset[str] = frozenset(
 LOG_TAIL_LINES = 40
 
 PROGRESS_PREFIX = "VPPSIM_PROGRESS "
+
+#: The line the script prints after writing ``partial_histories.npz`` and ``partial_summary.json``.
+CHECKPOINT_LINE = "VPPSIM_CHECKPOINT"
 
 
 class YadeRunFailed(RuntimeError):
@@ -133,11 +138,34 @@ def _plane_record(plane) -> dict[str, Any]:
     }
 
 
+def fill_tube_record(scene: Scene, protocol: Protocol) -> dict[str, float] | None:
+    """The fill tube of the Numba backend's fill stage as the script needs it, None when there is none.
+
+    Only a foil envelope that is filled gets one (``StageRunner._fill`` of the Numba backend): radius
+    s_rm + r_kf [m] (the lattice's centre radius plus the foil sphere radius, particle 0 being a foil sphere),
+    the granule material's Young modulus [Pa] and Poisson ratio, and the tangent of its friction angle.
+    """
+    lattice = scene.lattice
+    if protocol.fill is None or lattice is None:
+        return None
+    granules = np.asarray(scene.kind) == ParticleKind.GRANULE
+    if not granules.any():
+        return None
+    granule = int(np.asarray(scene.material)[granules][0])
+    table = scene.materials
+    return {
+        "radius": float(lattice.s_rm + float(scene.radii[0])),
+        "young_modulus": float(table.young_modulus[granule]),
+        "poisson_ratio": float(table.poisson_ratio[granule]),
+        "tan_friction": float(math.tan(table.friction_angle[granule])),
+    }
+
+
 def write_inputs(workdir: Path, scene: Scene, config: dict[str, Any]) -> Path:
     """Write ``scene.npz``, ``run.json`` and ``script.py`` into ``workdir``; returns the script's path.
 
-    ``config`` holds the mode-specific entries (mode, time_step, protocol, bench); the scene-derived ones are
-    added here.
+    ``config`` holds the mode-specific entries (mode, time_step, protocol, bench, fill_tube); the scene-derived
+    ones are added here.
     """
     n = scene.n_particles
     lattice = scene.lattice
@@ -164,6 +192,7 @@ def write_inputs(workdir: Path, scene: Scene, config: dict[str, Any]) -> Path:
     )
     cylinder = scene.cylinder
     full_config = {
+        "fill_tube": None,
         **config,
         "effects": dataclasses.asdict(scene.effects),
         "planes": [_plane_record(plane) for plane in scene.planes],
@@ -213,8 +242,12 @@ def run_yade(
     executable: str = "yade",
     timeout: float | None = None,
     progress: StageProgress | None = None,
+    on_checkpoint=None,
 ) -> list[str]:
-    """Run ``yade -n -x -j threads script`` in ``workdir``; returns its log lines. Raises YadeRunFailed."""
+    """Run ``yade -n -x -j threads script`` in ``workdir``; returns its log lines. Raises YadeRunFailed.
+
+    ``on_checkpoint`` (no arguments) is called each time the script reports partial outputs.
+    """
     command = [executable, "-n", "-x", "-j", str(threads), str(script)]
     environment = {**os.environ, "VPPSIM_YADE_WORKDIR": str(workdir), "OMP_NUM_THREADS": str(threads)}
     log: collections.deque[str] = collections.deque(maxlen=LOG_TAIL_LINES)
@@ -237,6 +270,9 @@ def run_yade(
             line = line.rstrip("\n")
             if line.startswith(PROGRESS_PREFIX):
                 relay.line(line)
+            elif line == CHECKPOINT_LINE:
+                if on_checkpoint is not None:
+                    on_checkpoint()
             else:
                 log.append(line)
         code = process.wait()
@@ -279,7 +315,8 @@ class YadeBackend:
             effects=SUPPORTED_EFFECTS,
             notes=(
                 "Yade DEM subprocess: linear Cundall-Strack contacts (FrictPhys), CohFrictPhys foil links (Eq 6 "
-                "by a per-step stiffness switch), axis-aligned plate walls; no Hertz-Mindlin, no rigid cylinder"
+                "by a per-step stiffness switch), axis-aligned plate walls, the fill tube as a Python-side law; "
+                "no Hertz-Mindlin, no rigid cylinder wall"
             ),
         )
 
@@ -305,26 +342,35 @@ class YadeBackend:
         progress: StageProgress | None = None,
         checkpoint: CheckpointSink | None = None,
     ) -> RunResult:
-        """Run ``scene`` through ``protocol`` in Yade. ``checkpoint`` is not called: Yade runs as one process."""
+        """Run ``scene`` through ``protocol`` in Yade.
+
+        ``checkpoint`` receives the partial result (``completed`` False) the script writes at each stage end and
+        every ``CHECKPOINT_INTERVAL`` s of wall time (see the script's docstring).
+        """
         self.capabilities().check(self.name, scene.effects)
-        if protocol.fill is not None and scene.lattice is not None:
-            raise UnsupportedEffect(
-                "backend 'yade' cannot fill a foil envelope the way the 'numba' backend does: the granules pour in "
-                "through a rigid fill tube (a cylinder that touches granules only), and Yade has no cylinder wall "
-                "whose inside is the contact side. Run the fill with the 'numba' backend, or use a study without "
-                "granules (granules.count: none)."
-            )
         time_step, limit = check_time_step(scene, protocol)
         threads = self.resolve_threads(protocol)
         config = {"mode": "run", "time_step": time_step, "protocol": dataclasses.asdict(protocol),
-                  "numerics": dataclasses.asdict(protocol.numerics)}
+                  "numerics": dataclasses.asdict(protocol.numerics), "fill_tube": fill_tube_record(scene, protocol)}
         start = wallclock.perf_counter()
         with self._workdir() as workdir:
             script = write_inputs(workdir, scene, config)
+
+            def hand_over_partial() -> None:
+                if checkpoint is not None:
+                    checkpoint(self._read_result(workdir, "partial_", protocol, time_step, limit, start))
+
             run_yade(script, workdir, threads=threads, executable=self.executable, timeout=self.timeout,
-                     progress=progress)
-            histories = dict(np.load(workdir / "histories.npz"))
-            summary = json.loads((workdir / "summary.json").read_text())
+                     progress=progress, on_checkpoint=hand_over_partial)
+            return self._read_result(workdir, "", protocol, time_step, limit, start)
+
+    def _read_result(
+        self, workdir: Path, prefix: str, protocol: Protocol, time_step: float, limit: float, start: float
+    ) -> RunResult:
+        """The RunResult of ``<prefix>histories.npz`` and ``<prefix>summary.json`` in ``workdir``."""
+        with np.load(workdir / f"{prefix}histories.npz") as stored:
+            histories = dict(stored)
+        summary = json.loads((workdir / f"{prefix}summary.json").read_text())
         attrs = {
             "backend": self.name,
             "engine_version": __version__,

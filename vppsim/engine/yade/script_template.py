@@ -22,13 +22,23 @@ The physics reproduces vppsim's Numba engine on Yade's own engines:
 * plates: axis-aligned ``utils.wall`` bodies (Yade uses the sphere radius on both sides of a wall contact);
 * the one-way fill membrane: frictionless, so its force is a normal spring k_n (z + r - h) on the granules
   that have fully passed below it, applied from Python (Yade has no one-way wall);
+* the fill tube (filling a foil envelope only): a rigid vertical cylinder of radius s_rm + r_kf about the z
+  axis that touches granules only, applied from Python like the membrane (Yade has no inward-facing
+  cylinder wall). Its law is the Numba engine's cylinder contact term for term: Yade's linear law with the
+  sphere radius on both sides, normal radially outward, gap = radius - r_xy, the incremental shear force
+  carried with the contact frame (ScGeom::rotate), the ratcheting factor 2R/(2R - u_n) on the translational
+  relative velocity, and the Coulomb cap at the smaller friction of granule and tube;
 * pressure (Eqs 3-5): F_j = -p A_j on the centre spheres, recomputed every step from current positions;
 * drive: driven spheres and the top plate get the velocity that lands them on A sin(ω t) exactly each step.
 
 Engine order of one step (the Numba engine's order, so both see the same state):
 ForceResetter, collider, ``before_interactions`` (positions, plate velocity, Eq 6 stiffness switch),
-InteractionLoop, ``after_interactions`` (pressure, membrane, drive reaction and works), the driven spheres'
-velocity, NewtonIntegrator (leapfrog with Cundall local damping, gravity damped as well).
+InteractionLoop, ``after_interactions`` (pressure, membrane, fill tube, drive reaction and works), the driven
+spheres' velocity, NewtonIntegrator (leapfrog with Cundall local damping, gravity damped as well).
+
+Checkpoints: at every stage end, and at a sample when ``CHECKPOINT_INTERVAL`` s of wall time have passed
+since the last one, the script writes the histories so far (``partial_histories.npz``, ``partial_summary.json``,
+each by an atomic rename) and prints ``VPPSIM_CHECKPOINT``; the backend hands them to the store.
 """
 
 import json
@@ -89,6 +99,9 @@ HISTORY_NAMES = (
 FREE_MASK, KINEMATIC_MASK = 0b01, 0b10
 #: Bond adhesion large enough that a link never yields in tension or shear (the links are unbreakable).
 UNBREAKABLE = 1.0e300
+#: Seconds of wall time between checkpoints written at samples (the Numba backend's interval).
+CHECKPOINT_INTERVAL = 20.0
+CHECKPOINT_LINE = "VPPSIM_CHECKPOINT"
 
 
 class RunStopped(Exception):
@@ -102,6 +115,32 @@ def linear_stiffness(young_a, radius_a, ratio_a, young_b, radius_b, ratio_b):
     shear_a = ratio_a * stiff_a
     shear_b = ratio_b * stiff_b
     return 2.0 * stiff_a * stiff_b / (stiff_a + stiff_b), 2.0 * shear_a * shear_b / (shear_a + shear_b)
+
+
+def rotate_shear(shear, old_normal, normal, twist_angle):
+    """Yade's ScGeom::rotate on (M, 3) rows: carry the shear forces [N] with the contact frame.
+
+    First the change of normal (old_normal -> normal, both (M, 3) unit rows), then the twist about the old
+    normal by ``twist_angle`` (M,) [rad]; the first-order update of the Numba engine's ``rotate_shear``.
+    """
+    axis = np.cross(old_normal, normal)
+    turned = shear - np.cross(shear, axis)
+    return turned - np.cross(turned, twist_angle[:, None] * old_normal)
+
+
+def coulomb_cap(shear, normal_force, tan_friction, shear_stiffness):
+    """Cap the (M, 3) shear forces at |F_n| tan φ; returns (capped (M, 3) [N], Yade's plastic dissipation (M,) [J]).
+
+    The dissipation is ((trial - capped)/k_s)·capped, clipped at zero, as in Law2_ScGeom_FrictPhys_CundallStrack.
+    """
+    limit_sq = (normal_force * tan_friction) ** 2
+    size_sq = np.einsum("ij,ij->i", shear, shear)
+    sliding = size_sq > limit_sq
+    ratio = np.ones_like(size_sq)
+    ratio[sliding] = np.sqrt(limit_sq[sliding] / size_sq[sliding])
+    capped = shear * ratio[:, None]
+    dissipation = np.where(sliding, np.einsum("ij,ij->i", shear - capped, capped) / shear_stiffness, 0.0)
+    return capped, np.maximum(dissipation, 0.0)
 
 
 class YadeScene:
@@ -300,6 +339,14 @@ class StepHooks:
         self.membrane_elastic = 0.0
         self.membrane_contacts = 0
         self.membrane_max_overlap = 0.0
+        # the fill tube (None when off) and its contact state per particle row
+        self.tube = None
+        self.tube_shear = np.zeros((scene.n_particles, 3))  # incremental shear force on the tube side [N]
+        self.tube_normal = np.zeros((scene.n_particles, 3))  # contact normal of the last step (unit)
+        self.tube_elastic = 0.0
+        self.tube_contacts = 0
+        self.tube_max_overlap = 0.0
+        self.tube_dissipation = 0.0  # cumulative friction dissipation at the tube [J]
         # cumulative works (J)
         self.pressure_work = 0.0
         self.drive_work = 0.0
@@ -327,6 +374,29 @@ class StepHooks:
         )
         self.membrane_height = height
 
+    def start_tube(self, tube):
+        """The fill tube of ``tube`` (run.json's ``fill_tube``: radius [m], Young modulus [Pa], Poisson ratio,
+        friction tangent) on the granules, with the Numba engine's cylinder contact law."""
+        scene = self.scene
+        friction = self.config["effects"]["friction"]
+        self.tube = tube
+        self.tube_stiffness, self.tube_shear_stiffness = linear_stiffness(
+            scene.young[scene.material], scene.radius, scene.ratio[scene.material],
+            tube["young_modulus"], scene.radius, tube["poisson_ratio"],
+        )
+        self.tube_tan = np.minimum(np.tan(scene.friction[scene.material]), tube["tan_friction"]) if friction else None
+        self.tube_shear[:] = 0.0
+        self.tube_normal[:] = 0.0
+
+    def stop_tube(self):
+        """Take the tube away (after filling), with its contact histories and stored energy."""
+        self.tube = None
+        self.tube_shear[:] = 0.0
+        self.tube_normal[:] = 0.0
+        self.tube_elastic = 0.0
+        self.tube_contacts = 0
+        self.tube_max_overlap = 0.0
+
     def stop_membrane(self):
         self.membrane_height = None
         self.membrane_elastic = 0.0
@@ -349,7 +419,7 @@ class StepHooks:
 
     # -- the step --------------------------------------------------------------------------------------
     def needs_positions(self):
-        return self.pressure_on or self.switch_links or self.membrane_height is not None
+        return self.pressure_on or self.switch_links or self.membrane_height is not None or self.tube is not None
 
     def before_interactions(self):
         """Read positions, set the plate's velocity for this step, switch compressed links to α k_n (Eq 6)."""
@@ -386,6 +456,8 @@ class StepHooks:
             self._apply_pressure(positions)
         if self.membrane_height is not None:
             self._apply_membrane(positions)
+        if self.tube is not None:
+            self._apply_tube(positions)
         if self.drive_origin_iter is not None:
             self.drive_work += drive_reaction() * self.drive_velocity * self.dt
 
@@ -421,6 +493,59 @@ class StepHooks:
             O.forces.addF(int(granules[row]), Vector3(0.0, 0.0, -float(stiffness[row] * overlap[row])))
 
 
+    def _apply_tube(self, positions):
+        """Forces and torques of the fill tube on the granules touching it (see the module docstring)."""
+        scene = self.scene
+        granules = scene.granule_ids
+        xy = positions[granules, :2]
+        radial = np.hypot(xy[:, 0], xy[:, 1])
+        overlap = scene.radius[granules] - (self.tube["radius"] - radial)
+        touching = overlap > 0.0
+        # a contact that opened loses its shear history, as the Numba engine's slots are zeroed
+        released = granules[~touching]
+        self.tube_shear[released] = 0.0
+        self.tube_normal[released] = 0.0
+        ids = granules[touching]
+        self.tube_contacts = int(ids.shape[0])
+        if ids.shape[0] == 0:
+            self.tube_elastic = 0.0
+            self.tube_max_overlap = 0.0
+            return
+        u_n = overlap[touching]
+        r_xy = radial[touching]
+        radius = scene.radius[ids]
+        normal = np.zeros((ids.shape[0], 3))
+        normal[:, 0] = np.where(r_xy > 0.0, xy[touching, 0] / np.where(r_xy > 0.0, r_xy, 1.0), 1.0)
+        normal[:, 1] = np.where(r_xy > 0.0, xy[touching, 1] / np.where(r_xy > 0.0, r_xy, 1.0), 0.0)
+        stiffness = self.tube_stiffness[ids]
+        normal_force = stiffness * u_n
+        energy = 0.5 * stiffness * u_n**2
+        shear = np.zeros((ids.shape[0], 3))
+        if self.tube_tan is not None:
+            velocity, spin = scene.velocities(ids)
+            shear_stiffness = self.tube_shear_stiffness[ids]
+            old_normal = self.tube_normal[ids]
+            twist = 0.5 * self.dt * np.einsum("ij,ij->i", old_normal, spin)
+            shear = rotate_shear(self.tube_shear[ids], old_normal, normal, twist)
+            # Yade's Ig2_Wall_Sphere_ScGeom avoids ratcheting: translation x 2R/(2R - u_n); the tube stands still
+            alpha = 2.0 * radius / (2.0 * radius - u_n)
+            relative = -alpha[:, None] * velocity - radius[:, None] * np.cross(spin, normal)
+            along_normal = np.einsum("ij,ij->i", relative, normal)
+            shear -= shear_stiffness[:, None] * (relative - along_normal[:, None] * normal) * self.dt
+            shear, slip = coulomb_cap(shear, normal_force, self.tube_tan[ids], shear_stiffness)
+            self.tube_dissipation += float(np.sum(slip))
+            energy = energy + 0.5 * np.einsum("ij,ij->i", shear, shear) / shear_stiffness
+        self.tube_shear[ids] = shear
+        self.tube_normal[ids] = normal
+        self.tube_elastic = float(np.sum(energy))
+        self.tube_max_overlap = float(np.max(u_n / radius))
+        force = -(normal_force[:, None] * normal + shear)  # on the granule
+        torque = (radius - 0.5 * u_n)[:, None] * np.cross(normal, force)
+        for row, particle in enumerate(ids):
+            O.forces.addF(int(particle), Vector3(*(float(c) for c in force[row])))
+            O.forces.addT(int(particle), Vector3(*(float(c) for c in torque[row])))
+
+
 def tributary_areas(positions, centres, neighbours):
     """A_j of Eqs 3-4, (C, 3) m²: Σ_i (P_i - S_j) × (P_{(i+1) mod 4} - S_j)."""
     arms = positions[neighbours] - positions[centres][:, None, :]
@@ -443,7 +568,8 @@ class Recorder:
     Mapping of the ledger (vppsim name <- Yade): kinetic_energy <- computed here over the free spheres
     (translation + rotation, half-step velocities, like the Numba engine); elastic_energy <- O.energy
     'elastPotential' (contacts and walls) + the bond law's normal, shear (and bending) energies + the
-    membrane's springs; friction_dissipation <- 'plastDissip'; damping_dissipation <- 'nonviscDamp' (Yade's
+    membrane's springs + the fill tube's contacts; friction_dissipation <- 'plastDissip' + the fill tube's
+    slip; damping_dissipation <- 'nonviscDamp' (Yade's
     estimate dt λ Σ|F||v| per component); gravity_work <- -'gravWork'; pressure_work and drive_work are
     accumulated here each step (Yade does not see these loads as work).
     """
@@ -473,7 +599,7 @@ class Recorder:
         return float(0.5 * np.dot(mass, np.sum(velocity**2, axis=1)) + 0.5 * np.dot(inertia, np.sum(spin**2, axis=1)))
 
     def elastic_energy(self):
-        energy = energy_term("elastPotential") + self.hooks.membrane_elastic
+        energy = energy_term("elastPotential") + self.hooks.membrane_elastic + self.hooks.tube_elastic
         # before the first step the bond law has no scene yet (and the links, built at rest, store nothing)
         if self.scene.effects["foil_links"] and self.scene.links.shape[0] and O.iter > 0:
             energy += bond_law.normElastEnergy() + bond_law.shearElastEnergy()
@@ -487,7 +613,7 @@ class Recorder:
     def ledger(self):
         kinetic = self.kinetic_energy()
         elastic = self.elastic_energy()
-        friction = energy_term("plastDissip")
+        friction = energy_term("plastDissip") + self.hooks.tube_dissipation
         damping = energy_term("nonviscDamp")
         gravity = -energy_term("gravWork")
         pressure = self.hooks.pressure_work
@@ -520,7 +646,11 @@ class Recorder:
             a, b = interaction.id1, interaction.id2
             smaller = min(radius[i] for i in (a, b) if i < n)
             largest = max(largest, depth / smaller)
-        return count + self.hooks.membrane_contacts, max(largest, self.hooks.membrane_max_overlap)
+        hooks = self.hooks
+        return (
+            count + hooks.membrane_contacts + hooks.tube_contacts,
+            max(largest, hooks.membrane_max_overlap, hooks.tube_max_overlap),
+        )
 
     def top_plate_z(self):
         if plate.ids:
@@ -600,8 +730,14 @@ class Recorder:
             )
 
     def write(self, path):
+        """The histories so far as ``path`` (.npz), written to a temporary name and renamed, so a reader never
+        sees half a file."""
         arrays = {name: np.asarray(values, dtype=float) for name, values in self.rows.items()}
-        np.savez(path, time=np.asarray(self.time, dtype=float), stage=np.asarray(self.stage, dtype=np.int8), **arrays)
+        temporary = path + ".tmp"
+        with open(temporary, "wb") as handle:
+            np.savez(handle, time=np.asarray(self.time, dtype=float), stage=np.asarray(self.stage, dtype=np.int8),
+                     **arrays)
+        os.replace(temporary, path)
 
 
 def energy_term(name):
@@ -612,15 +748,40 @@ def energy_term(name):
 class StageRunner:
     """The stages of the Protocol, sampled and stopped exactly like the Numba backend's StageRunner."""
 
-    def __init__(self, scene, hooks, recorder, config):
+    def __init__(self, scene, hooks, recorder, config, workdir):
         self.scene = scene
         self.hooks = hooks
         self.recorder = recorder
         self.config = config
+        self.workdir = workdir
         self.protocol = config["protocol"]
         self.dt = config["time_step"]
         self.stages = []
         self.particle_steps = 0
+        self.start_wall = time.perf_counter()
+        self.last_checkpoint = self.start_wall
+
+    def write_outputs(self, prefix, completed, failure):
+        """Histories and summary as ``<prefix>histories.npz`` and ``<prefix>summary.json`` in the work directory."""
+        self.recorder.write(os.path.join(self.workdir, prefix + "histories.npz"))
+        write_json(
+            os.path.join(self.workdir, prefix + "summary.json"),
+            {
+                "completed": completed,
+                "failure": failure,
+                "stages": self.stages,
+                "wall_time": time.perf_counter() - self.start_wall,
+                "particle_steps": self.particle_steps,
+                "yade_version": version,
+                "threads": O.numThreads,
+            },
+        )
+
+    def checkpoint(self):
+        """Write the partial outputs and tell the backend (one line on stdout) that they are there."""
+        self.write_outputs("partial_", False, "")
+        self.last_checkpoint = time.perf_counter()
+        print(CHECKPOINT_LINE, flush=True)
 
     def progress(self, stage, done, total):
         print(f"VPPSIM_PROGRESS {stage} {done:.9g} {total:.9g}", flush=True)
@@ -641,6 +802,8 @@ class StageRunner:
             done += chunk
             self.recorder.sample(stage)
             self.progress(stage, done * self.dt, duration)
+            if time.perf_counter() - self.last_checkpoint > CHECKPOINT_INTERVAL:
+                self.checkpoint()
             if stop is not None and stop():
                 break
         return done * self.dt
@@ -658,6 +821,7 @@ class StageRunner:
                 "note": note,
             }
         )
+        self.checkpoint()
 
     def run(self):
         self.recorder.sample("build")
@@ -688,6 +852,8 @@ class StageRunner:
         fill = self.protocol["fill"]
         self.gravity(True)
         self.hooks.start_membrane(fill["membrane_height"])
+        if self.config["fill_tube"] is not None:
+            self.hooks.start_tube(self.config["fill_tube"])
         quiet_since = [0.0, -1]
         sample_interval = min(self.protocol["oscillate"]["sample_interval"] * 10, fill["quiet_time"] / 10)
 
@@ -705,7 +871,9 @@ class StageRunner:
         outside = (self.scene.kind == GRANULE) & ~self.scene.entered
         removed = self.scene.remove_granules(outside)
         self.hooks.stop_membrane()
-        # the stored energy carried away by the removed granules is booked, so the residual stays continuous
+        self.hooks.stop_tube()
+        # the stored energy carried away by the removed granules, the membrane and the tube is booked, so the
+        # residual stays continuous
         self.recorder.energy_offset += self.recorder.ledger()["energy_residual"] - before
         self.put_top_plate_on()
         self.recorder.sample("fill")
@@ -810,26 +978,13 @@ def run_protocol(workdir, scene):
     # the top plate goes on after filling (it lies at the membrane height); the membrane is a Python load
     add_walls(scene, include_top_plate=config["protocol"]["fill"] is None)
     recorder = Recorder(scene, hooks)
-    runner = StageRunner(scene, hooks, recorder, config)
-    start = time.perf_counter()
+    runner = StageRunner(scene, hooks, recorder, config, workdir)
     completed, failure = True, ""
     try:
         runner.run()
     except RunStopped as error:
         completed, failure = False, str(error)
-    recorder.write(os.path.join(workdir, "histories.npz"))
-    write_json(
-        os.path.join(workdir, "summary.json"),
-        {
-            "completed": completed,
-            "failure": failure,
-            "stages": runner.stages,
-            "wall_time": time.perf_counter() - start,
-            "particle_steps": runner.particle_steps,
-            "yade_version": version,
-            "threads": O.numThreads,
-        },
-    )
+    runner.write_outputs("", completed, failure)
 
 
 def run_benchmark(workdir, scene):
