@@ -61,6 +61,10 @@ def accuracy(
         "results"
     ),
     force: Annotated[bool, typer.Option("--force", help="Rerun rungs whose run is already finished.")] = False,
+    noise_seeds: Annotated[
+        int, typer.Option("--noise-seeds", min=0, help="Rerun the finest rung with this many other seeds to "
+                          "measure the noise floor (seed-to-seed spread).")
+    ] = 0,
 ) -> None:
     """Run a study on a ladder of fidelity; tabulate wall time and the error of E_d and peak force against the
     finest rung, plot the cost frontier and name the cheapest setting within the tolerance."""
@@ -74,7 +78,8 @@ def accuracy(
         typer.echo(f"[{index + 1}/{count}] {rung.label}", err=True)
 
     table = accuracy_study(
-        spec, axis.value, _parse_ladder(ladder), tolerance, out, field=field, force=force, progress=announce
+        spec, axis.value, _parse_ladder(ladder), tolerance, out, field=field, force=force, noise_seeds=noise_seeds,
+        progress=announce,
     )
     stem = Path(out) / spec.name / f"accuracy-{axis.value}"
     csv_path = table.write_csv(stem.with_suffix(".csv"))

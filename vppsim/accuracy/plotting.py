@@ -18,15 +18,18 @@ def plot_cost_frontier(table: AccuracyTable, path: Path | str) -> Path:
     """Write a log–log plot of relative error (E_d and peak force) against wall time [s] to ``path`` (PNG).
 
     The reference rung sits at the error floor; the tolerance is a dashed line; the recommended rung is
-    circled. The cycle-to-cycle scatter of E_d of the reference (relative) is drawn dotted: errors below it
-    are not resolved by the run length.
+    circled. The cycle-to-cycle scatter of E_d of the reference (relative) and, when measured, the
+    seed-to-seed spread are drawn dotted: errors below them are noise, not fidelity.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = [row for row in table.rows if row.completed and math.isfinite(row.wall_time)]
+    # Sorted by cost so the lines run along the frontier (wall times of a busy machine need not follow the ladder).
+    rows = sorted(
+        (row for row in table.rows if row.completed and math.isfinite(row.wall_time)), key=lambda row: row.wall_time
+    )
     figure, axes = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
     for name, marker, label in (
         ("dissipated_energy_error", "o", "dissipated energy per cycle"),
@@ -49,6 +52,9 @@ def plot_cost_frontier(table: AccuracyTable, path: Path | str) -> Path:
         scatter = reference.dissipated_energy_std / abs(reference.dissipated_energy)
         if scatter > 0:
             axes.axhline(scatter, color="grey", linestyle=":", linewidth=1, label="cycle-to-cycle scatter of E_d")
+    energy_floor, _ = table.noise_floor
+    if energy_floor == energy_floor and energy_floor > 0:  # not NaN
+        axes.axhline(energy_floor, color="tab:red", linestyle=":", linewidth=1, label="seed-to-seed spread of E_d")
     if table.recommended is not None:
         chosen = table.row(table.recommended)
         axes.plot(

@@ -12,8 +12,11 @@ The *recommended* rung is the cheapest (by wall time) whose both errors are with
 finest rung is the reference and never recommended over a cheaper one that passes; when no cheaper rung
 passes, the finest rung itself is named.
 
-The cycle-to-cycle standard deviation is reported because granular loops are chaotic: two runs differing
-only in the granule placement seed differ by about that much, so errors below it are not resolved.
+Granular loops are chaotic: each rung pours its own packing (another time step or mass gives other
+trajectories, as another seed would), so part of every error is placement noise, not fidelity. Two
+measures of that noise are reported: the cycle-to-cycle standard deviation of each run, and — with
+``noise_seeds`` > 0 — the *noise floor*, the relative spread (max − min)/mean of the reference rung rerun
+with other seeds. Errors below the noise floor are not resolved by the study.
 """
 
 from __future__ import annotations
@@ -75,6 +78,19 @@ class AccuracyTable:
     tolerance: float
     rows: tuple[AccuracyRow, ...]
     recommended: str | None
+    #: Reference-rung reruns with other seeds: {seed: (E_d [J], peak force [N])}, the reference's seed included.
+    noise_runs: dict[int, tuple[float, float]] = dataclasses.field(default_factory=dict)
+
+    @property
+    def noise_floor(self) -> tuple[float, float]:
+        """(E_d, peak force) relative spread (max − min)/mean over the seeds of the reference; NaN without."""
+        if len(self.noise_runs) < 2:
+            return (math.nan, math.nan)
+        spreads = []
+        for column in range(2):
+            values = np.array([pair[column] for pair in self.noise_runs.values()])
+            spreads.append(float((values.max() - values.min()) / abs(values.mean())))
+        return spreads[0], spreads[1]
 
     @property
     def reference(self) -> AccuracyRow:
@@ -124,6 +140,8 @@ class AccuracyTable:
             "tolerance": self.tolerance,
             "reference": self.reference.label,
             "recommended": self.recommended,
+            "noise_runs": {str(seed): list(pair) for seed, pair in self.noise_runs.items()},
+            "noise_floor": {"dissipated_energy": plain(self.noise_floor[0]), "peak_force": plain(self.noise_floor[1])},
             "rows": [{name: plain(value) for name, value in record.items()} for record in self.records()],
         }
 
@@ -163,6 +181,12 @@ class AccuracyTable:
                 f"{'ref' if reference else f'{row.peak_force_error:.2%}':>7}  {'yes' if row.within_tolerance else 'no'}"
             )
         lines.append("(± = cycle-to-cycle standard deviation over the steady cycles; errors below it are not resolved)")
+        if self.noise_runs:
+            energy_floor, force_floor = self.noise_floor
+            lines.append(
+                f"noise floor (reference rerun with seeds {sorted(self.noise_runs)}): E_d {energy_floor:.2%}, "
+                f"peak force {force_floor:.2%} — errors below it are placement noise, not fidelity"
+            )
         if self.recommended is None:
             lines.append("no rung completed: nothing to recommend")
         elif self.recommended == self.reference.label:
@@ -233,13 +257,15 @@ def accuracy_study(
     field: str | None = None,
     backend_name: str | None = None,
     force: bool = False,
+    noise_seeds: int = 0,
     progress=None,
 ) -> AccuracyTable:
     """Run ``spec`` on every rung of the ``axis`` ladder (``ladder``: the field's values, default
     :data:`~vppsim.accuracy.ladders.DEFAULT_LADDERS`) and tabulate cost and error against the finest rung.
 
     Runs land in ``results_root/<study>/<run-id>/`` like ``vppsim run`` and are reused when already finished
-    (``force`` reruns them). ``progress`` (optional) is called with (rung index, rung count, Rung) before each
+    (``force`` reruns them). ``noise_seeds`` extra runs of the finest rung with seeds seed+1, seed+2, ...
+    measure the noise floor (see the module docstring). ``progress`` (optional) is called with (rung index, rung count, Rung) before each
     run. Raises UserError for an unknown axis or field, or a ladder with fewer than two values.
     """
     if not tolerance > 0.0:
@@ -258,6 +284,21 @@ def accuracy_study(
         measured.append((rung, outcome.directory, values))
 
     reference = measured[-1][2]
+    noise_runs: dict[int, tuple[float, float]] = {}
+    if noise_seeds > 0 and reference["completed"]:
+        finest = dict(rungs[-1].overrides)
+        noise_runs[spec.numerics.seed] = (reference["dissipated_energy"], reference["peak_force"])
+        for offset in range(1, noise_seeds + 1):
+            seed = spec.numerics.seed + offset
+            if progress is not None:
+                progress(len(rungs) + offset - 1, len(rungs) + noise_seeds, Rung(f"seed={seed}", seed, finest))
+            outcome = run_study(
+                spec_with(spec, finest | {"numerics.seed": seed}),
+                results_root=results_root, backend_name=backend_name, force=force,
+            )
+            values = measure_run(outcome.directory)
+            if values["completed"]:
+                noise_runs[seed] = (values["dissipated_energy"], values["peak_force"])
     rows = []
     for rung, directory, values in measured:
         energy_error = _relative_error(values["dissipated_energy"], reference["dissipated_energy"])
@@ -277,5 +318,11 @@ def accuracy_study(
     passing = [row for row in rows if row.within_tolerance]
     recommended = min(passing, key=lambda row: row.wall_time).label if passing else None
     return AccuracyTable(
-        study=spec.name, axis=axis, field=field, tolerance=tolerance, rows=tuple(rows), recommended=recommended
+        study=spec.name,
+        axis=axis,
+        field=field,
+        tolerance=tolerance,
+        rows=tuple(rows),
+        recommended=recommended,
+        noise_runs=noise_runs,
     )
