@@ -154,6 +154,7 @@ def test_command_writes_the_series_and_reports_user_errors(synthetic, tmp_path):
     assert listed.returncode == 0 and "vtk" in listed.stdout
 
 
+@pytest.mark.xdist_group("tiny_real_runs")  # one worker, one results root: the tiny run is shared
 def test_export_of_a_real_run(real_runs, real_results_root, tmp_path):
     run = real_runs.tiny_run(real_results_root)
     pvd = export_vtk(run, tmp_path / "vtk")

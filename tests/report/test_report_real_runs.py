@@ -16,6 +16,10 @@ import pytest
 from vppsim.report import make_report
 
 UNDERPRESSURES_KPA = (20, 40, 60)
+
+# Under `pytest -n 2 --dist loadgroup` the tests that use tiny real runs share one worker, hence one results root,
+# so each tiny run happens once.
+pytestmark = pytest.mark.xdist_group("tiny_real_runs")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 

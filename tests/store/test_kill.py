@@ -10,6 +10,7 @@ import subprocess
 import time
 
 import netCDF4
+import pytest
 import xarray as xr
 
 from vppsim.analysis import list_runs
@@ -26,6 +27,10 @@ from vppsim.store.runs import (
 #: The killed run differs from the earlier one by its drive, so it gets its own run id and takes longer.
 KILLED_RUN_OVERRIDES = ("excitation.cycles=3",)
 CHECKPOINT_WAIT = 300.0  # s; a loaded two-core machine needs a minute or so to reach the first checkpoint
+
+# Under `pytest -n 2 --dist loadgroup` the tests that use tiny real runs share one worker, hence one results root,
+# so each tiny run happens once.
+pytestmark = pytest.mark.xdist_group("tiny_real_runs")
 
 
 def file_digests(directory):
