@@ -28,7 +28,7 @@ def dask_cache_root(tmp_path_factory):
 def dask_executor(dask_cluster, dask_cache_root):
     from distributed import Client
 
-    with DaskExecutor(Client(dask_cluster), cache_root=dask_cache_root) as executor:
+    with DaskExecutor(Client(dask_cluster, set_as_default=False), cache_root=dask_cache_root) as executor:
         yield executor
 
 
@@ -110,3 +110,12 @@ def test_a_scheduler_file_reaches_its_cluster(dask_cluster, tmp_path):
     scheduler_file.write_text(json.dumps({"address": dask_cluster.scheduler_address}))
     with DaskExecutor.connect(scheduler_file=scheduler_file) as executor:
         assert executor.describe().startswith(f"Dask cluster {dask_cluster.scheduler_address}: 2 worker(s)")
+
+
+def test_a_dask_sweep_leaves_the_drivers_dask_scheduler_alone(dask_cluster):
+    """The driver writes netCDF files with xarray after a sweep: no closed client may stay its default."""
+    import dask
+
+    with DaskExecutor.connect(dask_cluster.scheduler_address) as executor:
+        assert executor.run(sweep_tasks.square, {"two": 2})["two"].value == 4
+    assert dask.config.get("scheduler", None) != "dask.distributed"

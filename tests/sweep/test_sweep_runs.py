@@ -130,7 +130,7 @@ def test_dask_local_cluster_gives_the_local_executors_metrics(tmp_path, dask_clu
 def test_a_dask_worker_killed_mid_sweep_does_not_lose_or_corrupt_runs(tmp_path, dask_cluster):
     from distributed import Client
 
-    client = Client(dask_cluster)
+    client = Client(dask_cluster, set_as_default=False)
     worker_of_pid = {pid: address for address, pid in client.run(os.getpid).items()}
     summaries = []
     sweeper = threading.Thread(

@@ -153,6 +153,9 @@ class LocalProcessExecutor:
 class DaskExecutor:
     """Runs tasks on a Dask distributed cluster through ``client``; ``close`` also closes what it started.
 
+    Its clients are never the process's default Dask scheduler: xarray and the store keep computing locally in
+    the driver, also after the sweep (a closed default client would leave them asking for one).
+
     Build one with :meth:`connect` (an existing scheduler by address or scheduler file) or :meth:`local_cluster`.
     Before the first task, every worker gets the :class:`~vppsim.sweep.dask_plugin.SweepWorkerPlugin` (thread
     budget, Numba cache slot).
@@ -180,9 +183,9 @@ class DaskExecutor:
         where = scheduler or f"the scheduler file {scheduler_file}"
         try:
             if scheduler_file is not None:
-                client = Client(scheduler_file=str(scheduler_file), timeout=timeout)
+                client = Client(scheduler_file=str(scheduler_file), timeout=timeout, set_as_default=False)
             else:
-                client = Client(scheduler, timeout=timeout)
+                client = Client(scheduler, timeout=timeout, set_as_default=False)
         except (OSError, TimeoutError, ValueError) as error:
             raise ClusterUnreachable(
                 f"cannot reach the Dask scheduler at {where}: {error}. Check that the cluster is running and the "
@@ -200,7 +203,7 @@ class DaskExecutor:
         cluster = LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=":0"
         )
-        client = Client(cluster)
+        client = Client(cluster, set_as_default=False)
         return cls(client, owned=(client, cluster), **options)
 
     def describe(self) -> str:
@@ -251,7 +254,7 @@ class DaskExecutor:
             return future
 
         outcomes: dict[str, TaskOutcome] = {}
-        pending = as_completed([submit(key) for key in arguments])
+        pending = as_completed([submit(key) for key in arguments], loop=self.client.loop)
         for future in pending:
             key = task_of.pop(future)
             if future.status == "finished":
