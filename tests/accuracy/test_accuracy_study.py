@@ -1,0 +1,134 @@
+"""vppsim.accuracy: ladders, spec variants, the inertial number, and a two-rung study run end to end."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from vppsim.accuracy import accuracy_study, build_ladder, spec_with
+from vppsim.accuracy.command import accuracy
+from vppsim.accuracy.rate import inertial_number, shear_rate
+from vppsim.errors import UserError
+from vppsim.scene.build import derived_quantities
+from vppsim.spec.load import load_spec
+
+QUICK_STUDY = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
+
+#: A foil-only envelope of 8 mm x 12 mm, 2 drive cycles at 80 Hz: a whole run in seconds.
+TINY = (
+    "geometry.envelope_radius=0.004",
+    "geometry.envelope_height=0.012",
+    "granules.count=none",
+    "loading.ramp_time=0.004",
+    "loading.hold_time=0.002",
+    "loading.hold_max_time=0.004",
+    "excitation.frequency=80",
+    "excitation.cycles=2",
+)
+
+
+def test_ladders_run_coarse_to_fine_with_the_finest_last():
+    rungs = build_ladder("dt", [0.2, 0.8, 0.4, 0.4])
+    assert [rung.value for rung in rungs] == [0.8, 0.4, 0.2]
+    assert rungs[-1].overrides == {"numerics.time_step_safety": 0.2}
+    assert [rung.value for rung in build_ladder("scaling")] == [1000.0, 300.0, 100.0, 30.0, 10.0]
+    assert [rung.value for rung in build_ladder("scaling", field="numerics.time_scaling")] == [4.0, 2.0, 1.0, 0.5]
+
+
+def test_resolution_rungs_keep_the_foil_at_eq1_and_rederive_the_lattice():
+    """t_f = 2 r_kf on every rung; Eqs 7-10 give n_kfc = floor(2 pi s_r / 2 r_kf), n_kfh = floor(s_h / 2 r_kf)."""
+    spec = load_spec(QUICK_STUDY)
+    for rung in build_ladder("resolution", [0.0004, 0.0003]):
+        assert rung.overrides["geometry.foil_thickness"] == pytest.approx(2 * rung.value)
+        derived = derived_quantities(spec_with(spec, dict(rung.overrides)))
+        assert derived["n_kfc"] == math.floor(2 * math.pi * 0.006 / (2 * rung.value) + 1e-9)
+        assert derived["n_kfh"] == math.floor(0.02 / (2 * rung.value) + 1e-9)
+    assert derived_quantities(spec)["n_kfc"] == 47  # quick.yaml: r_kf = 0.4 mm
+
+
+def test_bad_axes_and_ladders_are_user_errors():
+    with pytest.raises(UserError, match="unknown accuracy axis 'cfl'"):
+        build_ladder("cfl")
+    with pytest.raises(UserError, match="at least two distinct values"):
+        build_ladder("dt", [0.3, 0.3])
+    with pytest.raises(UserError, match="'geometry.envelope_radius' is not one of them"):
+        build_ladder("resolution", field="geometry.envelope_radius")
+
+
+def test_inertial_number_of_the_quick_study():
+    """f = 20 Hz, A = 0.4 mm, h = 20 mm: γ̇ = 2π·20·0.0004/0.02 = 2.513 1/s; d = 2 mm, ρ = 1050 × 100,
+    p = 60 kPa: I = 2.513 × 0.002 × √(105000/60000) = 6.65e-3 (6.65e-4 with the physical density)."""
+    spec = load_spec(QUICK_STUDY)
+    assert shear_rate(spec) == pytest.approx(2 * math.pi * 20 * 0.0004 / 0.02)
+    assert inertial_number(spec) == pytest.approx(6.649e-3, rel=1e-3)
+    assert inertial_number(spec, with_mass_scaling=False) == pytest.approx(6.649e-4, rel=1e-3)
+    assert inertial_number(spec_with(spec, {"numerics.time_scaling": 2.0})) == pytest.approx(2 * 6.649e-3, rel=1e-3)
+
+
+@pytest.fixture(scope="module")
+def tiny_table(tmp_path_factory):
+    root = tmp_path_factory.mktemp("accuracy")
+    return accuracy_study(load_spec(QUICK_STUDY, TINY), "dt", [0.6, 0.3], tolerance=0.05, results_root=root), root
+
+
+def test_two_rung_study_measures_cost_and_error_against_the_finest(tiny_table):
+    table, _ = tiny_table
+    coarse, finest = table.rows
+    assert (coarse.label, finest.label) == ("time_step_safety=0.6", "time_step_safety=0.3")
+    assert table.reference is finest and finest.dissipated_energy_error == 0.0 and finest.peak_force_error == 0.0
+    assert coarse.completed and finest.completed
+    # Half the step safety, twice the steps: the engine work doubles (to within the stage-end rounding).
+    assert finest.time_step == pytest.approx(0.5 * coarse.time_step, rel=1e-12)
+    assert finest.particle_steps / coarse.particle_steps == pytest.approx(2.0, rel=0.05)
+    assert coarse.wall_time > 0 and finest.wall_time > 0
+    assert coarse.dissipated_energy > 0 and finest.dissipated_energy > 0
+    expected = abs(coarse.dissipated_energy - finest.dissipated_energy) / finest.dissipated_energy
+    assert coarse.dissipated_energy_error == pytest.approx(expected, rel=1e-12)
+    passing = [row for row in table.rows if row.within_tolerance]
+    assert table.recommended == min(passing, key=lambda row: row.wall_time).label
+    assert "cheapest within 0.05" in table.format()
+
+
+def test_a_finished_ladder_is_reused_with_its_recorded_wall_times(tiny_table):
+    table, root = tiny_table
+    again = accuracy_study(load_spec(QUICK_STUDY, TINY), "dt", [0.6, 0.3], tolerance=0.05, results_root=root)
+    assert [row.wall_time for row in again.rows] == [row.wall_time for row in table.rows]
+    assert [row.run_directory for row in again.rows] == [row.run_directory for row in table.rows]
+
+
+def test_command_writes_the_table_and_the_cost_frontier(tiny_table):
+    """``vppsim accuracy --json`` on the finished ladder: CSV with one row per rung, a PNG, the recommendation."""
+    table, root = tiny_table
+    app = typer.Typer()
+    app.command()(accuracy)
+    result = CliRunner().invoke(
+        app, [str(QUICK_STUDY), *TINY, "--axis", "dt", "--ladder", "0.6,0.3", "--tolerance", "0.05", "--json",
+              "--out", str(root)]
+    )
+    assert result.exit_code == 0, result.output
+    document = json.loads(result.stdout)
+    assert document["reference"] == "time_step_safety=0.3"
+    assert document["recommended"] == table.recommended
+    with open(document["csv"], newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [row["label"] for row in rows] == ["time_step_safety=0.6", "time_step_safety=0.3"]
+    assert float(rows[0]["dissipated_energy_error"]) == pytest.approx(table.rows[0].dissipated_energy_error)
+    png = Path(document["plot"])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_noise_floor_of_a_scene_without_granules_is_zero(tiny_table):
+    """The seed only places granules: the foil-only reference rerun with seed 2 gives the same loop bit for bit."""
+    table, root = tiny_table
+    again = accuracy_study(
+        load_spec(QUICK_STUDY, TINY), "dt", [0.6, 0.3], tolerance=0.05, results_root=root, noise_seeds=1
+    )
+    assert sorted(again.noise_runs) == [1, 2]
+    assert again.noise_floor == (0.0, 0.0)
+    assert "noise floor (reference rerun with seeds [1, 2]): E_d 0.00%" in again.format()
