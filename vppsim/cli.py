@@ -255,13 +255,13 @@ def list_results(
 ) -> None:
     """List runs with their status, the parameters that differ between them, and key metrics."""
     from vppsim.analysis import list_runs
+    from vppsim.analysis.catalog import format_run_table
 
-    listings = [listing.as_dict() for listing in list_runs(root)]
+    listings = list_runs(root)
     if as_json:
-        typer.echo(json.dumps(listings, indent=2, default=_json_ready))
+        typer.echo(json.dumps([item.as_dict() for item in listings], indent=2, default=_json_ready))
         return
-    for item in listings:
-        typer.echo("  ".join(f"{key}={value}" for key, value in item.items()))
+    typer.echo(format_run_table(listings), nl=False)
 
 
 @app.command()
@@ -274,6 +274,66 @@ def backends() -> None:
         missing = backend.availability()
         typer.echo(f"{name:<8} {'available' if missing is None else 'unavailable: ' + missing}")
         typer.echo(f"         {backend.capabilities().notes}")
+
+
+@app.command()
+def bench(
+    scenes: Annotated[str, typer.Option("--scenes", help="Comma-separated: column, quick, table1.")] = "column",
+    threads: Annotated[str, typer.Option("--threads", help="Comma-separated thread counts.")] = "1,2",
+    steps: Annotated[int, typer.Option("--steps", help="Timed steps per entry (column, table1).")] = 1000,
+    backends: Annotated[str, typer.Option("--backends", help="Comma-separated: numba, yade.")] = "numba",
+    as_json: Annotated[bool, typer.Option("--json", help="Print {results: [...], speedup}.")] = False,
+) -> None:
+    """Particle-steps per second of the engines on benchmark scenes, measured side by side in one run."""
+    from vppsim.bench import run_benchmarks, speedup
+
+    thread_counts = [int(t) for t in threads.split(",")]
+    entries = [entry.as_dict() for entry in run_benchmarks(scenes.split(","), thread_counts, steps)]
+    if "yade" in backends.split(","):
+        from vppsim.engine.yade.bench import benchmark_yade
+
+        for scene in scenes.split(","):
+            for count in thread_counts:
+                entries.append(benchmark_yade(scene, count, steps))
+    numba_rates = [e for e in entries if e["backend"] == "numba" and e["note"].endswith("per granule")]
+    yade_rates = [e for e in entries if e["backend"] == "yade"]
+    document = {"results": entries, "speedup": None}
+    from vppsim.bench import BenchEntry
+
+    document["speedup"] = speedup([BenchEntry(**e) for e in entries if e["backend"] == "numba"])
+    if numba_rates and yade_rates:
+        document["numba_over_yade"] = {
+            str(y["threads"]): next(
+                (n["particle_steps_per_second"] for n in numba_rates if n["threads"] == y["threads"]), float("nan")
+            )
+            / y["particle_steps_per_second"]
+            for y in yade_rates
+        }
+    if as_json:
+        typer.echo(json.dumps(document, indent=2))
+        return
+    for e in entries:
+        typer.echo(
+            f"{e['scene']:<7} {e['backend']:<6} threads {e['threads']}  {e['particles']:>6} particles  "
+            f"{e['particle_steps_per_second']:.3g} particle-steps/s  {e['note']}"
+        )
+    if document["speedup"]:
+        typer.echo(f"speed-up on {max(thread_counts)} threads: {document['speedup']:.2f}x")
+
+
+def _register_commands() -> None:
+    """Commands whose code lives with their stage of the flow (sweep, accuracy, export)."""
+    from vppsim.accuracy.command import accuracy
+    from vppsim.export.command import export_app
+    from vppsim.sweep.commands import status, sweep
+
+    app.command("sweep")(sweep)
+    app.command("status")(status)
+    app.command("accuracy")(accuracy)
+    app.add_typer(export_app, name="export")
+
+
+_register_commands()
 
 
 def main() -> None:

@@ -8,6 +8,7 @@ from pathlib import Path
 import xarray as xr
 
 from vppsim import __version__
+from vppsim.analysis.inertia import inertial_number
 from vppsim.analysis.loops import LoopDataError, add_cycle_metrics
 from vppsim.engine.backend import StageProgress
 from vppsim.engine.registry import get_backend
@@ -71,5 +72,6 @@ def run_study(
         force=force,
     ) as writer:
         result = backend.run(scene, protocol, progress=progress, checkpoint=writer.checkpoint)
+        result.attrs["inertial_number"] = inertial_number(spec)
         writer.finish(result, enrich=_with_cycle_metrics)
     return RunOutcome(writer.directory, reused=False, completed=result.completed, failure=result.failure)

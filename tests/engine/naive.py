@@ -132,12 +132,17 @@ def sphere_sphere(position, velocity, spin, radius, young, ratio, tan_friction, 
         return None
     normal = branch / distance
     kn, ks = yade_linear_stiffness(young[i], radius[i], ratio[i], young[j], radius[j], ratio[j])
-    at_contact_first = velocity[i] + np.cross(spin[i], radius[i] * normal)
-    at_contact_second = velocity[j] + np.cross(spin[j], -radius[j] * normal)
+    # Yade's avoidGranularRatcheting: the translational part scaled by (R1+R2)/(R1+R2-u_n)
+    alpha = (radius[i] + radius[j]) / distance
+    relative = (
+        alpha * (velocity[j] - velocity[i])
+        + np.cross(spin[j], -radius[j] * normal)
+        - np.cross(spin[i], radius[i] * normal)
+    )
     return cundall_strack(
         normal,
         penetration,
-        at_contact_second - at_contact_first,
+        relative,
         history,
         spin[i] + spin[j],
         radius[i],
@@ -169,11 +174,13 @@ def sphere_plane(position, velocity, spin, radius, young, ratio, tan_friction, a
         return None
     normal = -np.asarray(wall.normal, dtype=float)
     kn, ks = yade_linear_stiffness(young[a], radius[a], ratio[a], wall.young_modulus, radius[a], wall.ratio)
-    at_contact = velocity[a] + np.cross(spin[a], radius[a] * normal)
+    # Yade's wall contact avoids ratcheting like sphere pairs: translation scaled by 2R/(2R - u_n)
+    alpha = 2.0 * radius[a] / (2.0 * radius[a] - penetration)
+    relative = -alpha * velocity[a] - np.cross(spin[a], radius[a] * normal)
     return cundall_strack(
         normal,
         penetration,
-        -at_contact,
+        relative,
         history,
         spin[a],
         radius[a],

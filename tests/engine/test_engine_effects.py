@@ -42,8 +42,12 @@ def small_box(scenes, **options):
 
 
 def run(scenes, scene, *, local_damping=0.3):
+    """Run STEPS steps in chunks, counting the contacts seen at each chunk end (``sim.contacts_seen``)."""
     sim = scenes.simulation(scene, time_step(scenes), local_damping=local_damping, max_overlap_ratio=0.3)
-    sim.advance(STEPS)
+    sim.contacts_seen = 0
+    for _ in range(STEPS // 100):
+        sim.advance(100)
+        sim.contacts_seen += sim.contact_count()
     return sim
 
 
@@ -53,7 +57,8 @@ def assert_same_run(first, second):
         a, b = getattr(first.bodies, name), getattr(second.bodies, name)
         assert np.array_equal(a, b), f"bodies.{name} differs by up to {np.max(np.abs(a - b)):.3e}"
     assert dataclasses.astuple(first.ledger()) == dataclasses.astuple(second.ledger())
-    assert first.contact_count() == second.contact_count() > 0
+    assert first.contact_count() == second.contact_count()
+    assert first.contacts_seen == second.contacts_seen > 0  # the granules did collide: the comparison means something
 
 
 def test_gravity_with_zero_g_is_gravity_off(scenes):

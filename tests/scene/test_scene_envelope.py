@@ -176,7 +176,8 @@ def test_foil_modulus_mass_and_link_law():
     geometry = GeometrySpec()
     foil = FoilSpec()
     assert foil_sphere_modulus(foil, geometry) == pytest.approx(200e6)  # Eq 2 with t_f = 2 r_kf
-    assert foil_sphere_modulus(FoilSpec(modulus_rule="membrane-equivalent"), geometry) == pytest.approx(200e6)
+    # the net carries hoop tension in rings 4 r_kf apart: twice Eq 2 restores the foil's E_f t_f (tests/physics)
+    assert foil_sphere_modulus(FoilSpec(modulus_rule="membrane-equivalent"), geometry) == pytest.approx(400e6)
     assert membrane_equivalent_modulus(foil, geometry, factor=0.5) == pytest.approx(100e6)
     thick = GeometrySpec(foil_thickness=0.001)
     assert foil_sphere_modulus(foil, thick) == pytest.approx(400e6)

@@ -6,6 +6,7 @@ These build :class:`Scene` objects directly (no spec), with one granular materia
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -129,6 +130,30 @@ def column_scene(n_granules: int = 10_000, radius: float = 0.001, *, seed: int =
         layer += 1
     positions = np.concatenate(positions)[:n_granules]
     positions += rng.uniform(-1e-9, 1e-9, size=positions.shape) * radius
+    return granular_scene(
+        positions,
+        radius,
+        planes=[plane(0.0)],
+        cylinder_radius=cylinder_radius,
+        gravity=9.81,
+        local_damping=True,
+    )
+
+
+POURED_COLUMN = Path(__file__).resolve().parent.parent / "data" / "column_10000.npz"
+
+
+def poured_column_scene() -> Scene:
+    """The benchmark ``column``: 10 000 granules poured into a rigid cylinder and settled under gravity.
+
+    Positions come from ``vppsim/data/column_10000.npz``, written by ``benchmarks/make_column.py`` (a real
+    deposition with this engine: a loose jittered lattice falling onto the plate until at rest), so the packing
+    is random and dense rather than a lattice.
+    """
+    with np.load(POURED_COLUMN) as data:
+        positions = data["positions"]
+        radius = float(data["radius"])
+        cylinder_radius = float(data["cylinder_radius"])
     return granular_scene(
         positions,
         radius,

@@ -18,7 +18,7 @@ import numpy as np
 from vppsim import __version__
 from vppsim.engine.backend import Capabilities, CheckpointSink, StageProgress
 from vppsim.engine.numba.recorder import HistoryRecorder
-from vppsim.engine.numba.simulation import Simulation, SimulationUnstable
+from vppsim.engine.numba.simulation import PARALLEL_THRESHOLD, Simulation, SimulationUnstable
 from vppsim.engine.result import STAGE_NAMES, RunResult, StageRecord
 from vppsim.errors import UserError
 from vppsim.scene.protocol import Protocol
@@ -92,10 +92,6 @@ class StageRunner:
         self.progress = progress
         self.checkpoint = checkpoint
         skin = numerics.neighbour_skin * float(scene.radii.min())
-        if "parallel_threshold" in options:
-            from vppsim.engine.numba import simulation as simulation_module
-
-            simulation_module.PARALLEL_THRESHOLD = int(options["parallel_threshold"])
         self.sim = Simulation(
             scene,
             time_step=self.time_step,
@@ -103,6 +99,7 @@ class StageRunner:
             skin=skin,
             max_overlap_ratio=numerics.max_overlap_ratio,
             threads=numerics.threads,
+            parallel_threshold=int(options.get("parallel_threshold", PARALLEL_THRESHOLD)),
         )
         oscillate = protocol.oscillate
         self.recorder = HistoryRecorder(
@@ -255,7 +252,7 @@ class StageRunner:
         outside = (sim.bodies.kind == ParticleKind.GRANULE) & (sim.bodies.entered == 0)
         removed = sim.remove_particles(outside)
         if fill_tube:
-            sim.walls.cylinder[0] = 0.0
+            sim.remove_cylinder()
         if WallKind.FILL_MEMBRANE in self.planes:
             sim.set_wall_active(self.planes[WallKind.FILL_MEMBRANE], False)
         if WallKind.TOP_PLATE in self.planes:

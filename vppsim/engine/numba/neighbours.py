@@ -124,8 +124,11 @@ def _count_and_fill(position, radius, motion, partners, skin, cell_start, cell_m
 
 
 @numba.njit(parallel=True, cache=True)
-def _carry_history(row_start, other, old_row_start, old_other, old_shear, old_normal, shear, normal):
-    """Copy the shear history of pairs present in both lists (rows sorted by j: merge walk)."""
+def _carry_history(
+    row_start, other, old_row_start, old_other, old_shear, old_normal, old_penetration, shear, normal, penetration
+):
+    """Copy the history of pairs present in both lists (rows sorted by j: merge walk): shear force, normal, and
+    the last penetration (the pair kernel uses it to know whether a separating pair still holds a history)."""
     n = row_start.shape[0] - 1
     for i in numba.prange(n):
         q = old_row_start[i]
@@ -138,6 +141,7 @@ def _carry_history(row_start, other, old_row_start, old_other, old_shear, old_no
                 for d in range(3):
                     shear[p, d] = old_shear[q, d]
                     normal[p, d] = old_normal[q, d]
+                penetration[p] = old_penetration[q]
 
 
 @numba.njit(cache=True)
@@ -187,9 +191,19 @@ def build_pairs(position, radius, motion, partners, skin: float, previous: Pairs
     n_pairs = other.shape[0]
     shear = np.zeros((n_pairs, 3))
     normal = np.zeros((n_pairs, 3))
+    penetration = np.full(n_pairs, -1.0)
     if previous is not None and previous.other.shape[0]:
         _carry_history(
-            row_start, other, previous.row_start, previous.other, previous.shear_force, previous.normal, shear, normal
+            row_start,
+            other,
+            previous.row_start,
+            previous.other,
+            previous.shear_force,
+            previous.normal,
+            previous.penetration,
+            shear,
+            normal,
+            penetration,
         )
     return Pairs(
         row_start=row_start,
@@ -201,7 +215,7 @@ def build_pairs(position, radius, motion, partners, skin: float, previous: Pairs
         normal=normal,
         force_on_owner=np.zeros((n_pairs, 3)),
         torque_arm=np.zeros((n_pairs, 3)),
-        penetration=np.full(n_pairs, -1.0),
+        penetration=penetration,
         elastic_energy=np.zeros(n_pairs),
         dissipation=np.zeros(n_pairs),
     )

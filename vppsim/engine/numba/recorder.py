@@ -68,8 +68,10 @@ class HistoryRecorder:
         if self._foil.size:
             foil = b.position[self._foil]
             limit = float(np.hypot(foil[:, 0], foil[:, 1]).max()) + float(b.radius[self._foil].max())
-        else:
+        elif sim.scene.cylinder is not None:
             limit = sim.scene.cylinder.radius
+        else:
+            limit = math.inf  # no lateral boundary: nothing to escape from sideways
         outside = radial > limit
         if self._bottom:
             outside |= pos[:, 2] < self._bottom[0]

@@ -20,6 +20,9 @@ from vppsim.scene.scene import EffectSet, Motion, ParticleKind, Scene
 #: Below this many particles the serial kernels are faster than launching parallel regions every step.
 PARALLEL_THRESHOLD = 3000
 
+#: Runtime guard: kinetic energy above this multiple of all the work put in means the integration diverges.
+KINETIC_BLOWUP_FACTOR = 10.0
+
 
 class SimulationUnstable(RuntimeError):
     """The runtime guard stopped the run; the message names the likely cause and the fix."""
@@ -57,7 +60,8 @@ class Simulation:
     """Numba DEM state of one scene plus the compiled step of the current effects.
 
     Parameters: ``time_step`` (s), ``local_damping`` (Yade's λ), ``skin`` (m, Verlet skin),
-    ``max_overlap_ratio`` (guard: largest admissible u_n / min radius), ``threads`` (0 = all cores).
+    ``max_overlap_ratio`` (guard: largest admissible u_n / min radius), ``threads`` (0 = all cores),
+    ``parallel_threshold`` (particles from which the kernels run in parallel, when threads > 1).
     """
 
     def __init__(
@@ -69,12 +73,13 @@ class Simulation:
         skin: float,
         max_overlap_ratio: float = 0.05,
         threads: int = 0,
+        parallel_threshold: int = PARALLEL_THRESHOLD,
     ) -> None:
         self.scene = scene
         self.effects = scene.effects
         self.threads = threads if threads > 0 else numba.config.NUMBA_NUM_THREADS
         numba.set_num_threads(self.threads)
-        self.parallel = self.threads > 1 and scene.n_particles >= PARALLEL_THRESHOLD
+        self.parallel = self.threads > 1 and scene.n_particles >= parallel_threshold
         self.bodies = engine_state.make_bodies(scene)
         self.materials = engine_state.make_materials(scene)
         self.links = engine_state.make_links(scene)
@@ -112,6 +117,15 @@ class Simulation:
     def move_wall(self, wall: int, point: np.ndarray) -> None:
         self.walls.point[wall] = point
 
+    def remove_cylinder(self) -> None:
+        """Take the cylinder away (the fill tube after filling), clearing its contact slots and history."""
+        w = self.walls
+        w.cylinder[0] = 0.0
+        for slots in (w.shear_force, w.contact_normal, w.force_on_particle):
+            slots[:, -1] = 0.0
+        w.penetration[:, -1] = -1.0
+        w.elastic_energy[:, -1] = 0.0
+
     # -- time loop -----------------------------------------------------------------------------------
     def _rebuild(self) -> None:
         b = self.bodies
@@ -124,6 +138,7 @@ class Simulation:
     def advance(self, n_steps: int) -> None:
         """Advance ``n_steps`` time steps under the current controls; raises SimulationUnstable on the guard."""
         advance = build_advance(self.effects, self.parallel)
+        kinetic_at_start = self.kinetic_energy()
         done = 0
         while done < n_steps:
             if self._needs_rebuild:
@@ -168,6 +183,7 @@ class Simulation:
             elif status != FINISHED:
                 raise RuntimeError(f"unknown engine status {status}")
         self._check_finite()
+        self._check_energy(kinetic_at_start)
 
     def _ramped_pressure(self, c: StageControls, steps: int) -> float:
         p = c.pressure + c.pressure_rate * steps * self.params.time_step
@@ -184,6 +200,25 @@ class Simulation:
                 f"non-finite positions or velocities at t = {self.time:.6g} s (step {self.steps}): the integration "
                 "diverged. Likely cause: a time step above the stability limit (numerics.time_step or "
                 "force_time_step). Fix: lower numerics.time_step_safety or raise numerics.mass_scaling."
+            )
+
+    def _check_energy(self, kinetic_at_start: float) -> None:
+        """Kinetic-energy blow-up: far more kinetic energy than the call started with plus all work ever put in
+        (and what was stored at t = 0). The call's starting energy covers velocities set from outside."""
+        ledger = self.ledger()
+        budget = (
+            abs(ledger.gravity_work)
+            + abs(ledger.pressure_work)
+            + abs(ledger.drive_work)
+            + abs(self._energy_offset)
+            + kinetic_at_start
+        )
+        if ledger.kinetic_energy > KINETIC_BLOWUP_FACTOR * budget + 1e-30:
+            raise SimulationUnstable(
+                f"kinetic energy {ledger.kinetic_energy:.3g} J exceeds {KINETIC_BLOWUP_FACTOR:g} times all the work "
+                f"put in ({budget:.3g} J) at t = {self.time:.6g} s (step {self.steps}): energy is being created, "
+                "the integration is unstable. Likely cause: a time step above the stability limit. Fix: lower "
+                "numerics.time_step_safety or raise numerics.mass_scaling."
             )
 
     # -- measurements --------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ import math
 
 import numba
 
+from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.laws import coulomb_cap, linear_stiffness, rotate_shear
 
 FREE = 0
@@ -60,7 +61,6 @@ def make_body_kernel(
     DAMPING = damping
     DRIVE = drive
 
-    @numba.njit(parallel=parallel, cache=True)
     def advance_bodies(bodies, materials, pairs, links, centres, walls, params, gravity_z, drive_velocity, membrane_height):
         position = bodies.position
         velocity = bodies.velocity
@@ -128,6 +128,8 @@ def make_body_kernel(
             if CONTACTS:
                 slip = 0.0
                 for p in range(row_start[a], row_start[a + 1]):
+                    if pair_penetration[p] <= 0.0:
+                        continue  # not touching: its slots are zero
                     arm = ra - 0.5 * pair_penetration[p]
                     fx += pair_force[p, 0]
                     fy += pair_force[p, 1]
@@ -138,6 +140,8 @@ def make_body_kernel(
                     slip += pair_dissipation[p]
                 for q in range(by_other_start[a], by_other_start[a + 1]):
                     p = by_other_pair[q]
+                    if pair_penetration[p] <= 0.0:
+                        continue
                     arm = ra - 0.5 * pair_penetration[p]
                     fx -= pair_force[p, 0]
                     fy -= pair_force[p, 1]
@@ -184,6 +188,8 @@ def make_body_kernel(
                         if not PLANES:
                             continue
                         if wall_active[w] == 0 or (wall_is_membrane[w] != 0 and entered[a] == 0):
+                            if wall_penetration[a, w] <= 0.0:
+                                continue  # slots already zero
                             wall_force[a, w, 0] = 0.0
                             wall_force[a, w, 1] = 0.0
                             wall_force[a, w, 2] = 0.0
@@ -223,13 +229,16 @@ def make_body_kernel(
                         wall_vz = 0.0
                     un = ra - gap
                     if un <= 0.0:
+                        was_touching = wall_penetration[a, w] > 0.0
+                        wall_penetration[a, w] = un
+                        if not was_touching:
+                            continue  # slots already zero
                         wall_force[a, w, 0] = 0.0
                         wall_force[a, w, 1] = 0.0
                         wall_force[a, w, 2] = 0.0
                         wall_shear[a, w, 0] = 0.0
                         wall_shear[a, w, 1] = 0.0
                         wall_shear[a, w, 2] = 0.0
-                        wall_penetration[a, w] = un
                         wall_elastic[a, w] = 0.0
                         continue
                     max_wall_overlap = max(max_wall_overlap, un / ra)
@@ -248,9 +257,11 @@ def make_body_kernel(
                         fsx, fsy, fsz = rotate_shear(
                             wall_shear[a, w, 0], wall_shear[a, w, 1], wall_shear[a, w, 2], ox, oy, oz, nx, ny, nz, twist
                         )
-                        vx = -(velocity[a, 0] + ra * (spin[a, 1] * nz - spin[a, 2] * ny))
-                        vy = -(velocity[a, 1] + ra * (spin[a, 2] * nx - spin[a, 0] * nz))
-                        vz = wall_vz - (velocity[a, 2] + ra * (spin[a, 0] * ny - spin[a, 1] * nx))
+                        # Yade's Ig2_Wall_Sphere_ScGeom avoids ratcheting too: translation x 2R/(2R - u_n)
+                        alpha = 2.0 * ra / (2.0 * ra - un)
+                        vx = -alpha * velocity[a, 0] - ra * (spin[a, 1] * nz - spin[a, 2] * ny)
+                        vy = -alpha * velocity[a, 1] - ra * (spin[a, 2] * nx - spin[a, 0] * nz)
+                        vz = alpha * (wall_vz - velocity[a, 2]) - ra * (spin[a, 0] * ny - spin[a, 1] * nx)
                         vn = vx * nx + vy * ny + vz * nz
                         fsx -= ks * (vx - vn * nx) * dt
                         fsy -= ks * (vy - vn * ny) * dt
@@ -371,4 +382,17 @@ def make_body_kernel(
             max_shift_sq = max(max_shift_sq, sx * sx + sy * sy + sz * sz)
         return max_shift_sq, max_wall_overlap
 
-    return advance_bodies
+    return compile_variant(
+        advance_bodies,
+        parallel,
+        contacts=contacts,
+        links=links,
+        pressure=pressure,
+        planes=planes,
+        cylinder=cylinder,
+        membrane=membrane,
+        friction=friction,
+        gravity=gravity,
+        damping=damping,
+        drive=drive,
+    )

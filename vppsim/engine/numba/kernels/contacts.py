@@ -7,6 +7,7 @@ import math
 
 import numba
 
+from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.laws import coulomb_cap, hertz_coefficients, linear_stiffness, rotate_shear
 
 
@@ -19,7 +20,6 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
     FRICTION = friction
     HERTZ = hertz_mindlin
 
-    @numba.njit(parallel=parallel, cache=True)
     def pair_forces(bodies, materials, pairs, dt):
         position = bodies.position
         velocity = bodies.velocity
@@ -48,6 +48,10 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
             touch = radius[i] + radius[j]
             dist_sq = dx * dx + dy * dy + dz * dz
             if dist_sq >= touch * touch:
+                was_touching = penetration[p] > 0.0
+                penetration[p] = touch - math.sqrt(dist_sq)
+                if not was_touching:
+                    continue  # slots already zero: skip the writes (most list pairs are not touching)
                 # Yade erases a separated interaction: its shear history is gone.
                 shear[p, 0] = 0.0
                 shear[p, 1] = 0.0
@@ -58,7 +62,6 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 arm_out[p, 0] = 0.0
                 arm_out[p, 1] = 0.0
                 arm_out[p, 2] = 0.0
-                penetration[p] = touch - math.sqrt(dist_sq)
                 elastic[p] = 0.0
                 dissipation[p] = 0.0
                 continue
@@ -98,14 +101,16 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 ri = radius[i]
                 rj = radius[j]
                 # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
-                vx = (velocity[j, 0] - rj * (spin[j, 1] * nz - spin[j, 2] * ny)) - (
-                    velocity[i, 0] + ri * (spin[i, 1] * nz - spin[i, 2] * ny)
+                # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
+                alpha = touch / dist
+                vx = alpha * (velocity[j, 0] - velocity[i, 0]) - rj * (spin[j, 1] * nz - spin[j, 2] * ny) - ri * (
+                    spin[i, 1] * nz - spin[i, 2] * ny
                 )
-                vy = (velocity[j, 1] - rj * (spin[j, 2] * nx - spin[j, 0] * nz)) - (
-                    velocity[i, 1] + ri * (spin[i, 2] * nx - spin[i, 0] * nz)
+                vy = alpha * (velocity[j, 1] - velocity[i, 1]) - rj * (spin[j, 2] * nx - spin[j, 0] * nz) - ri * (
+                    spin[i, 2] * nx - spin[i, 0] * nz
                 )
-                vz = (velocity[j, 2] - rj * (spin[j, 0] * ny - spin[j, 1] * nx)) - (
-                    velocity[i, 2] + ri * (spin[i, 0] * ny - spin[i, 1] * nx)
+                vz = alpha * (velocity[j, 2] - velocity[i, 2]) - rj * (spin[j, 0] * ny - spin[j, 1] * nx) - ri * (
+                    spin[i, 0] * ny - spin[i, 1] * nx
                 )
                 vn = vx * nx + vy * ny + vz * nz
                 fsx -= ks * (vx - vn * nx) * dt
@@ -133,5 +138,5 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
             dissipation[p] = slip
         return max_overlap
 
-    return pair_forces
+    return compile_variant(pair_forces, parallel, friction=friction, hertz=hertz_mindlin)
 

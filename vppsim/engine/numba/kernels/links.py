@@ -11,6 +11,7 @@ import math
 
 import numba
 
+from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.laws import rotate_shear
 
 
@@ -19,7 +20,6 @@ def make_link_kernel(bending: bool, parallel: bool = True):
     """Return ``link_forces(bodies, links, params)``; each link writes only its own slots."""
     BENDING = bending
 
-    @numba.njit(parallel=parallel, cache=True)
     def link_forces(bodies, links, params):
         position = bodies.position
         velocity = bodies.velocity
@@ -47,6 +47,8 @@ def make_link_kernel(bending: bool, parallel: bool = True):
             dy = position[b, 1] - position[a, 1]
             dz = position[b, 2] - position[a, 2]
             dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            ra = radius[a]
+            rb = radius[b]
             nx = dx / dist
             ny = dy / dist
             nz = dz / dist
@@ -62,11 +64,17 @@ def make_link_kernel(bending: bool, parallel: bool = True):
                 oz = nz
             twist = 0.5 * dt * (ox * (spin[a, 0] + spin[b, 0]) + oy * (spin[a, 1] + spin[b, 1]) + oz * (spin[a, 2] + spin[b, 2]))
             fsx, fsy, fsz = rotate_shear(shear[q, 0], shear[q, 1], shear[q, 2], ox, oy, oz, nx, ny, nz, twist)
-            ra = radius[a]
-            rb = radius[b]
-            vx = (velocity[b, 0] - rb * (spin[b, 1] * nz - spin[b, 2] * ny)) - (velocity[a, 0] + ra * (spin[a, 1] * nz - spin[a, 2] * ny))
-            vy = (velocity[b, 1] - rb * (spin[b, 2] * nx - spin[b, 0] * nz)) - (velocity[a, 1] + ra * (spin[a, 2] * nx - spin[a, 0] * nz))
-            vz = (velocity[b, 2] - rb * (spin[b, 0] * ny - spin[b, 1] * nx)) - (velocity[a, 2] + ra * (spin[a, 0] * ny - spin[a, 1] * nx))
+            # Yade's avoidGranularRatcheting, as for contacts: translation scaled by (R1+R2)/(R1+R2-u_n) = (R1+R2)/d
+            alpha = (ra + rb) / dist
+            vx = alpha * (velocity[b, 0] - velocity[a, 0]) - rb * (spin[b, 1] * nz - spin[b, 2] * ny) - ra * (
+                spin[a, 1] * nz - spin[a, 2] * ny
+            )
+            vy = alpha * (velocity[b, 1] - velocity[a, 1]) - rb * (spin[b, 2] * nx - spin[b, 0] * nz) - ra * (
+                spin[a, 2] * nx - spin[a, 0] * nz
+            )
+            vz = alpha * (velocity[b, 2] - velocity[a, 2]) - rb * (spin[b, 0] * ny - spin[b, 1] * nx) - ra * (
+                spin[a, 0] * ny - spin[a, 1] * nx
+            )
             vn = vx * nx + vy * ny + vz * nz
             fsx -= ks * (vx - vn * nx) * dt
             fsy -= ks * (vy - vn * ny) * dt
@@ -115,4 +123,4 @@ def make_link_kernel(bending: bool, parallel: bool = True):
             torque_second[q, 2] = arm_b * cz + mz
             elastic[q] = energy
 
-    return link_forces
+    return compile_variant(link_forces, parallel, bending=bending)

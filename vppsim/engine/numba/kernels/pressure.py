@@ -6,12 +6,13 @@ import functools
 
 import numba
 
+from vppsim.engine.numba.compile import compile_variant
+
 
 @functools.lru_cache(maxsize=None)
 def make_pressure_kernel(parallel: bool = True):
     """Return ``pressure_forces(bodies, centres, pressure)`` (serial or prange over centres)."""
 
-    @numba.njit(parallel=parallel, cache=True)
     def pressure_forces(bodies, centres, pressure):
         """F_j = -p A_j on each centre sphere j; A_j = Σ_i (P_i - S_j) × (P_{(i+1)%4} - S_j) (Eqs 3, 4).
 
@@ -50,4 +51,4 @@ def make_pressure_kernel(parallel: bool = True):
             force[c, 1] = -pressure * ay
             force[c, 2] = -pressure * az
 
-    return pressure_forces
+    return compile_variant(pressure_forces, parallel)

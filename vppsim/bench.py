@@ -1,0 +1,167 @@
+"""Throughput benchmarks (``vppsim bench``): particle-steps per second, measured side by side in one process.
+
+Scenes:
+
+* ``column`` — 10 000 granules (r = 1 mm, Table 1 material) poured into a rigid cylinder on a plate
+  (``benchmarks/make_column.py``), a dense frictional packing at rest;
+* ``quick`` — the whole protocol of studies/quick.yaml; each stage's rate is reported;
+* ``table1`` — the Table 1 damper (9163 foil spheres + granules), timed over the first steps of filling.
+
+Timings are wall-clock and noisy; compare only entries of one run (ratios), never against fixed limits.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+from vppsim.engine.numba.simulation import Simulation
+from vppsim.scene.primitives import poured_column_scene
+from vppsim.scene.scene import Scene
+
+STUDIES = Path(__file__).resolve().parent.parent / "studies"
+
+#: Column settling before timing (the poured packing is at rest; this builds the shear history).
+SETTLE_STEPS = 2_000
+SETTLE_DAMPING = 0.7
+COLUMN_TIME_STEP = 3.0e-7  # s, 0.3 of the P-wave estimate of 1 mm granules of 1 GPa, 1050 kg/m³
+
+
+@dataclasses.dataclass
+class BenchEntry:
+    scene: str
+    backend: str
+    threads: int
+    particles: int
+    steps: int
+    wall_time: float
+    particle_steps_per_second: float
+    note: str = ""
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _simulation(scene: Scene, threads: int, parallel: bool | None = None) -> Simulation:
+    sim = Simulation(
+        scene, time_step=COLUMN_TIME_STEP, local_damping=0.2, skin=0.1 * float(scene.radii.min()), threads=threads
+    )
+    if parallel is not None:
+        sim.parallel = parallel
+    return sim
+
+
+def _time_steps(sim: Simulation, steps: int) -> float:
+    sim.advance(10)  # compile (or load from cache) and warm up outside the timed window
+    start = time.perf_counter()
+    sim.advance(steps)
+    return time.perf_counter() - start
+
+
+def settled_column() -> Simulation:
+    """The poured column after a short settling at the Table-1 density (contact history built, not timed)."""
+    sim = Simulation(poured_column_scene(), time_step=COLUMN_TIME_STEP, local_damping=SETTLE_DAMPING, skin=0.1e-3)
+    sim.advance(SETTLE_STEPS)
+    return sim
+
+
+def bench_column(threads_list: list[int], steps: int, effects: bool = True) -> list[BenchEntry]:
+    """Rates of the settled column for each thread count, then (``effects``) the cost of each effect on one thread."""
+    settled = settled_column()
+    scene = dataclasses.replace(settled.scene, positions=settled.bodies.position.copy())
+    contacts = settled.contact_count()
+    entries = []
+    for threads in threads_list:
+        sim = _simulation(scene, threads, parallel=threads > 1)
+        sim.pairs = settled.pairs  # the first rebuild carries the settled shear history over
+        wall = _time_steps(sim, steps)
+        entries.append(
+            BenchEntry(
+                "column", "numba", threads, scene.n_particles, steps, wall, steps * scene.n_particles / wall,
+                note=f"{contacts / scene.n_particles:.2f} contacts per granule",
+            )
+        )
+    if effects:
+        entries.extend(_effect_costs(scene, steps))
+    return entries
+
+
+def _effect_costs(scene: Scene, steps: int) -> list[BenchEntry]:
+    """The column with one effect switched off at a time (one thread): the difference is that effect's cost."""
+    entries = []
+    variants = {
+        "all effects": {},
+        "without friction": {"friction": False},
+        "without local damping": {"local_damping": False},
+        "without gravity": {"gravity": False},
+        "without the cylinder wall": {"cylinder_wall": False},
+    }
+    for label, changes in variants.items():
+        variant = dataclasses.replace(scene, effects=dataclasses.replace(scene.effects, **changes))
+        sim = _simulation(variant, 1, parallel=False)
+        wall = _time_steps(sim, steps)
+        entries.append(
+            BenchEntry(
+                "column", "numba", 1, scene.n_particles, steps, wall, steps * scene.n_particles / wall, note=label
+            )
+        )
+    return entries
+
+
+def bench_study(name: str, study: Path, overrides: list[str], threads: int, steps: int | None) -> list[BenchEntry]:
+    """Per-stage rates of a study's protocol (``steps`` None: the whole protocol; else the first fill steps)."""
+    from vppsim.engine.numba.backend import StageRunner
+    from vppsim.scene.build import build_protocol, build_scene
+    from vppsim.spec.load import load_spec
+
+    spec = load_spec(study, [*overrides, f"numerics.threads={threads}"])
+    scene, protocol = build_scene(spec), build_protocol(spec)
+    runner = StageRunner(scene, protocol, None, None, {})
+    if steps is not None:
+        sim = runner.sim
+        sim.set_effects(dataclasses.replace(scene.effects, pressure=False, drive=False))
+        sim.controls.gravity_z = -protocol.gravity
+        wall = _time_steps(sim, steps)
+        return [
+            BenchEntry(name, "numba", threads, scene.n_particles, steps, wall, steps * scene.n_particles / wall, "fill")
+        ]
+    result = runner.run()
+    after_fill = runner.sim.bodies.radius.shape[0]
+    entries = []
+    for stage in result.stages:
+        if stage.steps == 0:
+            continue
+        particles = scene.n_particles if stage.name == "fill" else after_fill
+        rate = stage.steps * particles / stage.wall_time
+        entries.append(BenchEntry(name, "numba", threads, particles, stage.steps, stage.wall_time, rate, stage.name))
+    return entries
+
+
+def run_benchmarks(scenes: list[str], threads_list: list[int], steps: int) -> list[BenchEntry]:
+    """All requested benchmark entries, in one process (so their ratios are meaningful)."""
+    entries: list[BenchEntry] = []
+    for scene in scenes:
+        if scene == "column":
+            entries += bench_column(threads_list, steps)
+        elif scene == "quick":
+            entries += bench_study("quick", STUDIES / "quick.yaml", [], max(threads_list), None)
+        elif scene == "table1":
+            for threads in threads_list:
+                entries += bench_study("table1", STUDIES / "paper_table1.yaml", [], threads, steps)
+        else:
+            raise ValueError(f"unknown benchmark scene {scene!r}; choose from column, quick, table1")
+    return entries
+
+
+def speedup(entries: list[BenchEntry], scene: str = "column") -> float | None:
+    """Rate on the most threads over the rate on one thread, for entries of ``scene`` with all effects."""
+    rates = {
+        e.threads: e.particle_steps_per_second
+        for e in entries
+        if e.scene == scene and not e.note.startswith(("all", "without"))
+    }
+    if 1 in rates and len(rates) > 1:
+        return rates[max(rates)] / rates[1]
+    return None
+
