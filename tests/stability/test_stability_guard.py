@@ -1,0 +1,76 @@
+"""The runtime guard on deliberately unstable specs, through the real ``vppsim run`` command.
+
+A time step of 3x the critical step (numerics.time_step with numerics.force_time_step=true) must end in a
+clean message (no traceback), exit code 3, and the partial run kept: run.nc readable with ``completed`` = 0
+and the failure named. Without force_time_step the same step is refused before the run (exit code 2).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import xarray as xr
+
+from vppsim.scene.build import build_scene
+from vppsim.scene.timestep import critical_time_step
+from vppsim.spec.load import load_spec
+from vppsim_tests_stability_hard_cases import QUICK_STUDY, REDUCED
+
+pytestmark = pytest.mark.xdist_group("stability")
+
+RUN_FAILED_EXIT_CODE = 3
+USER_ERROR_EXIT_CODE = 2
+UNSTABLE_FACTOR = 3.0
+
+#: Scenes the guard is tried on: the foil alone (diverges while pressurising) and with granules (while filling).
+SCENES = {
+    "foil-only": REDUCED + ("granules.count=none",),
+    "with-granules": REDUCED,
+}
+
+
+def _vppsim(*arguments: str, cwd: Path) -> subprocess.CompletedProcess:
+    """Run the installed ``vppsim`` command line (vppsim.cli:main) in a subprocess."""
+    command = [sys.executable, "-c", "from vppsim.cli import main; main()", *arguments]
+    return subprocess.run(command, cwd=cwd, capture_output=True, text=True, check=False)
+
+
+def _unstable_overrides(scene_overrides: tuple[str, ...]) -> list[str]:
+    spec = load_spec(QUICK_STUDY, scene_overrides)
+    critical = critical_time_step(build_scene(spec), spec.numerics)["critical"]
+    return [*scene_overrides, f"numerics.time_step={UNSTABLE_FACTOR * critical!r}"]
+
+
+@pytest.mark.parametrize("scene", list(SCENES), ids=list(SCENES))
+def test_forced_unstable_time_step_stops_cleanly_and_keeps_the_partial_run(tmp_path, scene):
+    overrides = _unstable_overrides(SCENES[scene]) + ["numerics.force_time_step=true"]
+    finished = _vppsim("run", str(QUICK_STUDY), *overrides, "--out", str(tmp_path), "--no-progress", cwd=tmp_path)
+
+    assert finished.returncode == RUN_FAILED_EXIT_CODE, finished.stderr
+    assert "Traceback" not in finished.stderr
+    assert "error: overlap" in finished.stderr and "exceeded the guard 0.1" in finished.stderr
+    assert "time_step_safety" in finished.stderr  # the fix is named
+    assert "The partial result is kept in run.nc (completed = 0)." in finished.stderr
+    assert finished.stdout.startswith("FAILED: ")
+
+    directory = Path(finished.stdout.split("FAILED: ", 1)[1].strip())
+    with xr.open_dataset(directory / "run.nc") as partial:
+        assert int(partial.attrs["completed"]) == 0
+        assert "exceeded the guard" in partial.attrs["failure"]
+        assert partial.attrs["time_step"] == pytest.approx(UNSTABLE_FACTOR * partial.attrs["time_step_limit"])
+        assert partial.sizes["time"] >= 2  # the samples up to the failure are kept
+        assert float(partial["time"].values[-1]) > 0.0
+
+
+def test_unstable_time_step_without_force_is_refused_before_running(tmp_path):
+    overrides = _unstable_overrides(SCENES["foil-only"])
+    refused = _vppsim("run", str(QUICK_STUDY), *overrides, "--out", str(tmp_path), "--no-progress", cwd=tmp_path)
+
+    assert refused.returncode == USER_ERROR_EXIT_CODE
+    assert "Traceback" not in refused.stderr
+    assert "exceeds the stability limit" in refused.stderr
+    assert "numerics.force_time_step=true" in refused.stderr
+    assert not list(tmp_path.rglob("run.nc"))
