@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vppsim.sweep.axes import AxisSyntaxError, parse_axis_item
@@ -63,12 +63,14 @@ def test_float_range_excludes_stop_without_drift():
     assert values == tuple(0 + index * 0.1 for index in range(10))  # start + k step: no running-sum drift
 
 
+@settings(deadline=None)  # YAML parsing on a loaded machine can take longer than the default 200 ms
 @given(st.lists(st.floats(allow_nan=False, allow_infinity=False, width=64), min_size=1, max_size=8))
 def test_any_list_of_floats_round_trips(numbers):
     item = parse_axis_item("loading.underpressure=" + ",".join(repr(number) for number in numbers))
     assert item.values == tuple(numbers)
 
 
+@settings(deadline=None)
 @given(
     st.floats(-1e6, 1e6, allow_nan=False),
     st.floats(-1e6, 1e6, allow_nan=False),

@@ -194,8 +194,11 @@ def test_a_killed_driver_leaves_only_unfinished_runs_for_the_rerun(tmp_path):
         driver.wait()
 
     plan = plan_sweep(QUICK_STUDY, [*TINY_OVERRIDES, axis], results_root=tmp_path)
-    states = [plan.state(point) for point in plan.points]
-    assert PointState.RUNNING not in states, "the worker died with its driver"
+    # The worker gets SIGKILL when its driver dies; it may take a moment to be gone (and reaped).
+    deadline = time.monotonic() + 30
+    while PointState.RUNNING in (states := [plan.state(point) for point in plan.points]):
+        assert time.monotonic() < deadline, "the worker outlived its driver"
+        time.sleep(0.1)
     finished = {point.run_id for point, state in zip(plan.points, states) if state is PointState.DONE}
     assert 1 <= len(finished) < 3
     written = {run_id: (tmp_path / "quick" / run_id / RUN_FILE).stat().st_mtime_ns for run_id in finished}
