@@ -138,8 +138,25 @@ def test_reduced_quick_study_loops_agree_between_backends(yade_backend, tmp_path
 @pytest.mark.yade
 @pytest.mark.parametrize("underpressure", UNDERPRESSURES)
 def test_quick_study_loops_agree_between_backends(yade_backend, tmp_path, underpressure):
-    """The full quick study (1141 particles, 5 cycles, 2.3e8 particle-steps): about 40 min a pressure in Yade."""
-    numba, yade = compare_backends([f"loading.underpressure={underpressure}"], tmp_path)
+    """The full quick study (1141 particles, 5 cycles, 2.3e8 particle-steps; Yade about 20 min a pressure on
+    one thread), Yade's seed 1 against the mean of Numba's seeds 1-3.
+
+    The reference is a seed mean because the full study is more chaotic still than the reduced scene: at
+    0.06 MPa Numba's seeds 1-3 give 6.47, 5.71 and 6.58 mJ per steady cycle (7.5 % standard deviation), so
+    seed 1 against seed 1 (Yade 5.81 mJ, -10.3 %) measures the chaos as much as the backends. Yade's value lies
+    inside Numba's seed range; against the seed mean 6.26 mJ it is -7.2 %. Peak force: Numba 46.15, 44.61,
+    44.76 N, Yade 46.26 N (+2.4 % on the mean). At p = 0 seed 1 against seed 1: 1.27 vs 1.29 mJ (+1.7 %),
+    37.40 vs 37.33 N (-0.2 %).
+    """
+    overrides = [f"loading.underpressure={underpressure}"]
+    seeds = [
+        run_backend([*overrides, f"numerics.seed={seed}"], "numba", tmp_path / f"numba-{seed}") for seed in (1, 2, 3)
+    ]
+    numba = {name: float(np.mean([values[name] for values in seeds])) for name in seeds[0]}
+    yade = run_backend(overrides, "yade", tmp_path / "yade")
+    for name in numba:
+        print(f"  {name}: numba seeds {[values[name] for values in seeds]}, mean {numba[name]:.6g}; yade "
+              f"{yade[name]:.6g}, difference {100 * relative_difference(numba[name], yade[name]):.2f} %")
 
     assert relative_difference(numba["dissipated_energy"], yade["dissipated_energy"]) < TOLERANCE
     assert relative_difference(numba["peak_force"], yade["peak_force"]) < TOLERANCE
