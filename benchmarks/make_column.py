@@ -1,8 +1,9 @@
 """Pour the benchmark ``column``: 10 000 granules settle under gravity in a rigid cylinder (writes vppsim/data).
 
-Granules start on a loose jittered lattice (spacing 2.3 r) and fall onto the plate with local damping 0.5; the
-granules are 100 times denser than Table 1's so the time step is 10 times longer (the packing that results
-does not depend on inertia once it is at rest). Stops when the kinetic energy per granule is below 1e-12 J.
+Granules start on a loose jittered lattice (spacing 2.3 r) and fall onto the plate with local damping 0.5 under
+20 g, then relax at 1 g; the granules are 100 times denser than Table 1's so the time step is 10 times longer
+(the packing that results does not depend on inertia once it is at rest). Each phase ends when the kinetic
+energy per granule is below 1e-10 J (20 g) and 1e-12 J (1 g).
 Run: .venv/bin/python benchmarks/make_column.py  (tens of minutes on 2 cores; rerun to continue a pour that has
 not come to rest — it starts from the saved positions)
 """
@@ -47,13 +48,17 @@ def main(n: int = 10_000, radius: float = 0.001) -> None:
         gravity=9.81, local_damping=True,
     )
     sim = Simulation(scene, time_step=3.0e-6, local_damping=0.5, skin=0.2 * radius)
-    for chunk in range(400):
-        sim.advance(1000)
-        energy = sim.kinetic_energy() / n
-        print(f"t = {sim.time:.3f} s  kinetic energy per granule {energy:.3g} J  contacts/granule "
-              f"{sim.contact_count() / n:.2f}  top {sim.bodies.position[:, 2].max():.4f} m", flush=True)
-        if energy < 1e-12 and sim.time > 0.05:
-            break
+    # Pour under 20 g (about four times faster; 100 g tripped the 5 % overlap guard), then relax at 1 g.
+    for gravity, energy_limit in ((20 * 9.81, 1e-10), (9.81, 1e-12)):
+        sim.controls.gravity_z = -gravity
+        for chunk in range(400):
+            sim.advance(1000)
+            energy = sim.kinetic_energy() / n
+            print(f"g = {gravity:.4g}  t = {sim.time:.3f} s  kinetic energy per granule {energy:.3g} J  "
+                  f"contacts/granule {sim.contact_count() / n:.2f}  top {sim.bodies.position[:, 2].max():.4f} m",
+                  flush=True)
+            if energy < energy_limit and chunk > 10:
+                break
     OUT.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(OUT, positions=sim.bodies.position, radius=radius, cylinder_radius=cylinder_radius)
     print(f"wrote {OUT}")

@@ -3,7 +3,7 @@
 Scenes:
 
 * ``column`` — 10 000 granules (r = 1 mm, Table 1 material) poured into a rigid cylinder on a plate
-  (``benchmarks/make_column.py``), a dense frictional packing at rest;
+  (``benchmarks/make_column.py``), a frictional packing, dense at the bottom and still compacting on top;
 * ``quick`` — the whole protocol of studies/quick.yaml; each stage's rate is reported;
 * ``table1`` — the Table 1 damper (9163 foil spheres + granules), timed over the first steps of filling.
 
@@ -60,7 +60,7 @@ def _time_steps(sim: Simulation, steps: int) -> float:
 
 
 def settled_column() -> Simulation:
-    """The poured column after a short settling at the Table-1 density (contact history built, not timed)."""
+    """The poured column after a short run at the Table-1 density (contact history built, not timed)."""
     sim = Simulation(poured_column_scene(), time_step=COLUMN_TIME_STEP, local_damping=SETTLE_DAMPING, skin=0.1e-3)
     sim.advance(SETTLE_STEPS)
     return sim

@@ -144,11 +144,12 @@ POURED_COLUMN = Path(__file__).resolve().parent.parent / "data" / "column_10000.
 
 
 def poured_column_scene() -> Scene:
-    """The benchmark ``column``: 10 000 granules poured into a rigid cylinder and settled under gravity.
+    """The benchmark ``column``: 10 000 granules poured into a rigid cylinder under gravity.
 
     Positions come from ``vppsim/data/column_10000.npz``, written by ``benchmarks/make_column.py`` (a real
-    deposition with this engine: a loose jittered lattice falling onto the plate until at rest), so the packing
-    is random and dense rather than a lattice.
+    deposition with this engine: a loose jittered lattice falling onto the plate), so the packing is random
+    rather than a lattice. The shipped file is the pour after 1.2 s, not yet at rest: the lower part is packed,
+    the top still compacting (1.2 contacts per granule); rerunning the script continues it.
     """
     with np.load(POURED_COLUMN) as data:
         positions = data["positions"]

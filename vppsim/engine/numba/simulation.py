@@ -118,13 +118,18 @@ class Simulation:
         self.walls.point[wall] = point
 
     def remove_cylinder(self) -> None:
-        """Take the cylinder away (the fill tube after filling), clearing its contact slots and history."""
+        """Take the cylinder away (the fill tube after filling), clearing its contact slots and history.
+
+        The elastic energy its contacts held leaves with it; it is booked so the energy residual stays continuous.
+        """
+        before = self.ledger().energy_residual
         w = self.walls
         w.cylinder[0] = 0.0
         for slots in (w.shear_force, w.contact_normal, w.force_on_particle):
             slots[:, -1] = 0.0
         w.penetration[:, -1] = -1.0
         w.elastic_energy[:, -1] = 0.0
+        self._energy_offset += self.ledger().energy_residual - before
 
     # -- time loop -----------------------------------------------------------------------------------
     def _rebuild(self) -> None:
