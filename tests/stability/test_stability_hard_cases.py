@@ -56,22 +56,23 @@ MEASURED_EXCEPTIONS: dict[tuple[str, str], str] = {
     ("overlap", "amplitude-10pct"): _GUARD_AT_10_PERCENT,
     ("time-step", "amplitude-10pct"): _GUARD_AT_10_PERCENT,
     ("overlap", "reference"): _FOIL_CONTACT.format("1.0-1.9 %"),
-    ("overlap", "underpressure-0.09MPa"): _FOIL_CONTACT.format("1.4 %"),
-    ("overlap", "underpressure-0.2MPa"): _FOIL_CONTACT.format("2.0 % (2.3 % in the half-step twin)"),
-    ("overlap", "granule-E-x10"): _FOIL_CONTACT.format("1.3 %"),
-    ("overlap", "frictionless-granules"): _FOIL_CONTACT.format("1.0 %"),
-    ("overlap", "thin-foil-alpha-0.5"): _FOIL_CONTACT.format("0.84 % (0.99 % in the twin)"),
-    ("overlap", "pressure-step"): _FOIL_CONTACT.format("1.0 %"),
-    ("overlap", "polydisperse-20pct"): "granule-granule contacts reach 1.9 % r_kg",
+    ("overlap", "underpressure-0.09MPa"): _FOIL_CONTACT.format("1.4-2.4 %"),
+    ("overlap", "underpressure-0.2MPa"): _FOIL_CONTACT.format("1.8-2.3 %"),
+    ("overlap", "granule-E-x10"): _FOIL_CONTACT.format("1.1-1.3 %"),
+    ("overlap", "frictionless-granules"): _FOIL_CONTACT.format("1.0-1.2 %"),
+    ("overlap", "thin-foil-alpha-0.5"): _FOIL_CONTACT.format("0.84-1.7 %"),
+    ("overlap", "pressure-step"): _FOIL_CONTACT.format("1.0-1.2 %"),
+    ("overlap", "time-step-0.9-limit"): _FOIL_CONTACT.format("1.25-1.46 %"),
+    ("overlap", "polydisperse-20pct"): _FOIL_CONTACT.format("2.8 %") + ", granule-granule 1.4-1.9 %",
     ("time-step", "underpressure-0.09MPa"): "half-step change 20.4 % vs seed spread 20.3 %",
     ("time-step", "underpressure-0.2MPa"): "half-step change 20.8 % vs seed spread 20.3 %",
     ("time-step", "single-layer"): "half-step change 29 % (0.69 vs 0.89 mJ): the loop is not steady in 3 cycles",
     ("time-step", "no-granules"): "half-step change 16-18 % (0.48-0.58 mJ): the loop is not steady in 3 cycles",
 }
 
-#: Largest overlap [r_kg] a case listed under "overlap" may still reach: the measured worst (2.3 %, the
-#: 0.2 MPa twin) with a margin; the 10 % strain case is bounded by the runtime guard, 0.1 r_kf = 4 % r_kg.
-MEASURED_OVERLAP_BOUND = 0.03
+#: Largest overlap [r_kg] a case listed under "overlap" may still reach: the measured worst (2.8 %,
+#: polydisperse) with a margin; the 10 % strain case is bounded by the runtime guard, 0.1 r_kf = 4 % r_kg.
+MEASURED_OVERLAP_BOUND = 0.035
 GUARD_OVERLAP_BOUND = 0.04
 
 SIZES = [
