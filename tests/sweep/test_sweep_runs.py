@@ -214,13 +214,13 @@ def test_a_killed_driver_leaves_only_unfinished_runs_for_the_rerun(tmp_path):
 def test_workers_load_their_compiled_kernels_from_their_own_cache_slot(tmp_path):
     """A second sweep on warm slots writes no Numba cache index: every worker loaded, none compiled.
 
-    The slots are the default ones (kept between test sessions); the first sweep compiles only where a slot
-    is new or the engine's source changed since.
+    The slots live under the test's own root: the machine-wide default root is shared with whatever else runs
+    sweeps at the same time (other test workers), whose workers may hold the lowest slots.
     """
-    cache_root = default_cache_root()
+    cache_root = tmp_path / "numba-workers"
     _sweep(tmp_path / "warm-up", TWO_PRESSURES, cache_root=cache_root)
     indexes = sorted(cache_root.glob("slot-*/**/*.nbi"))
-    assert any("make_pair_kernel" in path.name for path in indexes)
+    assert any("pair_forces" in path.name for path in indexes)
     written = {path: path.stat().st_mtime_ns for path in indexes}
     _sweep(tmp_path / "again", TWO_PRESSURES, cache_root=cache_root)
     assert {path: path.stat().st_mtime_ns for path in sorted(cache_root.glob("slot-*/**/*.nbi"))} == written

@@ -14,6 +14,7 @@ from vppsim.engine.result import RunResult
 from vppsim.errors import UserError
 from vppsim.scene.protocol import Protocol
 from vppsim.scene.scene import EffectSet, Scene
+from vppsim.scene.timestep import critical_time_step
 
 
 class UnsupportedEffect(UserError):
@@ -22,6 +23,25 @@ class UnsupportedEffect(UserError):
 
 class BackendUnavailable(UserError):
     """The backend's software is missing on this machine (the message says how to install it)."""
+
+
+class TimeStepTooLarge(UserError):
+    """The requested time step exceeds the stability limit and the user did not force it."""
+
+
+def choose_time_step(scene: Scene, protocol: Protocol) -> tuple[float, float]:
+    """(time step, stability limit) in s, the same for every backend; refuses a step above the limit unless
+    numerics.force_time_step."""
+    estimate = critical_time_step(scene, protocol.numerics)
+    step, limit = float(estimate["time_step"]), float(estimate["critical"])
+    if step > limit and not protocol.numerics.force_time_step:
+        raise TimeStepTooLarge(
+            f"the time step {step:.4g} s exceeds the stability limit {limit:.4g} s of this scene (P-wave and "
+            f"sqrt(m/k) estimates; the stiffest contact or link decides). Lower numerics.time_step or "
+            f"numerics.time_step_safety (<= 1), raise numerics.mass_scaling, or set numerics.force_time_step=true "
+            f"to run anyway (the runtime guard will stop a diverging run)."
+        )
+    return step, limit
 
 
 @dataclasses.dataclass(frozen=True)

@@ -46,12 +46,10 @@ from typing import Any
 import numpy as np
 
 from vppsim import __version__
-from vppsim.engine.backend import Capabilities, CheckpointSink, StageProgress, UnsupportedEffect
+from vppsim.engine.backend import Capabilities, CheckpointSink, StageProgress, UnsupportedEffect, choose_time_step
 from vppsim.engine.result import HISTORY_VARIABLES, RunResult, StageRecord
-from vppsim.errors import UserError
 from vppsim.scene.protocol import Protocol
 from vppsim.scene.scene import EffectSet, ParticleKind, Scene
-from vppsim.scene.timestep import critical_time_step
 
 INSTALL_COMMAND = "apt-get install -y yade"
 
@@ -84,10 +82,6 @@ class YadeRunFailed(RuntimeError):
     """The Yade subprocess failed or timed out; the message quotes the tail of its log."""
 
 
-class TimeStepTooLarge(UserError):
-    """The requested time step exceeds the stability limit and the user did not force it."""
-
-
 @functools.lru_cache(maxsize=None)
 def yade_version(executable: str = "yade") -> str | None:
     """Version string of the Yade on PATH (e.g. '2023.02a'), None when it is missing or does not start."""
@@ -102,19 +96,6 @@ def yade_version(executable: str = "yade") -> str | None:
         if line.startswith("Yade version:"):
             return line.split(":", 1)[1].strip()
     return None
-
-
-def check_time_step(scene: Scene, protocol: Protocol) -> tuple[float, float]:
-    """(time step, stability limit) in s, the Numba engine's choice; refuses a step above the limit unless forced."""
-    estimate = critical_time_step(scene, protocol.numerics)
-    step, limit = float(estimate["time_step"]), float(estimate["critical"])
-    if step > limit and not protocol.numerics.force_time_step:
-        raise TimeStepTooLarge(
-            f"the time step {step:.4g} s exceeds the stability limit {limit:.4g} s of this scene (P-wave and "
-            f"sqrt(m/k) estimates; the stiffest contact or link decides). Lower numerics.time_step or "
-            f"numerics.time_step_safety (<= 1), raise numerics.mass_scaling, or set numerics.force_time_step=true."
-        )
-    return step, limit
 
 
 def _plane_record(plane) -> dict[str, Any]:
@@ -348,7 +329,7 @@ class YadeBackend:
         every ``CHECKPOINT_INTERVAL`` s of wall time (see the script's docstring).
         """
         self.capabilities().check(self.name, scene.effects)
-        time_step, limit = check_time_step(scene, protocol)
+        time_step, limit = choose_time_step(scene, protocol)
         threads = self.resolve_threads(protocol)
         config = {"mode": "run", "time_step": time_step, "protocol": dataclasses.asdict(protocol),
                   "numerics": dataclasses.asdict(protocol.numerics), "fill_tube": fill_tube_record(scene, protocol)}
