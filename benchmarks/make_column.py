@@ -3,7 +3,7 @@
 Granules start on a loose jittered lattice (spacing 2.3 r) and fall onto the plate with local damping 0.5 under
 20 g, then relax at 1 g; the granules are 100 times denser than Table 1's so the time step is 10 times longer
 (the packing that results does not depend on inertia once it is at rest). Each phase ends when the kinetic
-energy per granule is below 1e-10 J (20 g) and 1e-12 J (1 g).
+energy per granule is below 1e-10 J (20 g) and 2e-9 J (1 g: a creep of a few mm/s at this density).
 Run: .venv/bin/python benchmarks/make_column.py  (tens of minutes on 2 cores; rerun to continue a pour that has
 not come to rest — it starts from the saved positions)
 """
@@ -49,7 +49,7 @@ def main(n: int = 10_000, radius: float = 0.001) -> None:
     )
     sim = Simulation(scene, time_step=3.0e-6, local_damping=0.5, skin=0.2 * radius)
     # Pour under 20 g (about four times faster; 100 g tripped the 5 % overlap guard), then relax at 1 g.
-    for gravity, energy_limit in ((20 * 9.81, 1e-10), (9.81, 1e-12)):
+    for gravity, energy_limit in ((20 * 9.81, 1e-10), (9.81, 2e-9)):
         sim.controls.gravity_z = -gravity
         for chunk in range(400):
             sim.advance(1000)

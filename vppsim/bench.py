@@ -3,7 +3,7 @@
 Scenes:
 
 * ``column`` — 10 000 granules (r = 1 mm, Table 1 material) poured into a rigid cylinder on a plate
-  (``benchmarks/make_column.py``), a frictional packing, dense at the bottom and still compacting on top;
+  (``benchmarks/make_column.py``), a random frictional packing at rest;
 * ``quick`` — the whole protocol of studies/quick.yaml; each stage's rate is reported;
 * ``table1`` — the Table 1 damper (9163 foil spheres + granules), timed over the first steps of filling.
 

@@ -148,8 +148,7 @@ def poured_column_scene() -> Scene:
 
     Positions come from ``vppsim/data/column_10000.npz``, written by ``benchmarks/make_column.py`` (a real
     deposition with this engine: a loose jittered lattice falling onto the plate), so the packing is random
-    rather than a lattice. The shipped file is the pour after 1.2 s, not yet at rest: the lower part is packed,
-    the top still compacting (1.2 contacts per granule); rerunning the script continues it.
+    rather than a lattice: poured under 20 g until calm, then relaxed at 1 g (about 1.9 contacts per granule).
     """
     with np.load(POURED_COLUMN) as data:
         positions = data["positions"]
