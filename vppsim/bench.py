@@ -119,10 +119,8 @@ def bench_study(name: str, study: Path, overrides: list[str], threads: int, step
     scene, protocol = build_scene(spec), build_protocol(spec)
     runner = StageRunner(scene, protocol, None, None, {})
     if steps is not None:
-        sim = runner.sim
-        sim.set_effects(dataclasses.replace(scene.effects, pressure=False, drive=False))
-        sim.controls.gravity_z = -protocol.gravity
-        wall = _time_steps(sim, steps)
+        runner.start_fill()
+        wall = _time_steps(runner.sim, steps)
         return [
             BenchEntry(name, "numba", threads, scene.n_particles, steps, wall, steps * scene.n_particles / wall, "fill")
         ]

@@ -186,7 +186,11 @@ class StageRunner:
         v_sq = np.einsum("ij,ij->i", b.velocity[granules], b.velocity[granules])
         return float(0.5 * np.dot(b.mass[granules], v_sq)) < threshold_per_granule * n
 
-    def _fill(self) -> str:
+    def start_fill(self) -> bool:
+        """Set up the fill stage: gravity, the one-way membrane, no top plate, the fill tube (foil envelopes).
+
+        Returns whether a fill tube was put up.
+        """
         fill = self.protocol.fill
         sim = self.sim
         lattice = self.scene.lattice
@@ -216,6 +220,12 @@ class StageRunner:
         sim.controls.membrane_height = fill.membrane_height
         if WallKind.TOP_PLATE in self.planes:
             sim.set_wall_active(self.planes[WallKind.TOP_PLATE], False)
+        return fill_tube
+
+    def _fill(self) -> str:
+        fill = self.protocol.fill
+        sim = self.sim
+        fill_tube = self.start_fill()
         quiet_since = [0.0, -1]
         sample_interval = min(self.protocol.oscillate.sample_interval * 10, fill.quiet_time / 10)
 
