@@ -70,3 +70,20 @@ def coulomb_cap(fx, fy, fz, normal_force, tan_friction, ks):
     if dissipation < 0.0:
         dissipation = 0.0
     return cx, cy, cz, dissipation
+
+
+@numba.njit(inline="always", cache=True)
+def tangential_velocity(velocity, spin, a, b, radius_a, radius_b, nx, ny, nz, alpha):
+    """Tangential velocity of body b relative to body a at their contact (Yade ScGeom::getIncidentVel with
+    avoidGranularRatcheting: the translational part scaled by alpha = (R_a + R_b)/(R_a + R_b - u_n))."""
+    vx = alpha * (velocity[b, 0] - velocity[a, 0]) - radius_b * (spin[b, 1] * nz - spin[b, 2] * ny) - radius_a * (
+        spin[a, 1] * nz - spin[a, 2] * ny
+    )
+    vy = alpha * (velocity[b, 1] - velocity[a, 1]) - radius_b * (spin[b, 2] * nx - spin[b, 0] * nz) - radius_a * (
+        spin[a, 2] * nx - spin[a, 0] * nz
+    )
+    vz = alpha * (velocity[b, 2] - velocity[a, 2]) - radius_b * (spin[b, 0] * ny - spin[b, 1] * nx) - radius_a * (
+        spin[a, 0] * ny - spin[a, 1] * nx
+    )
+    vn = vx * nx + vy * ny + vz * nz
+    return vx - vn * nx, vy - vn * ny, vz - vn * nz

@@ -8,7 +8,13 @@ import math
 import numba
 
 from vppsim.engine.numba.compile import compile_variant
-from vppsim.engine.numba.laws import coulomb_cap, hertz_coefficients, linear_stiffness, rotate_shear
+from vppsim.engine.numba.laws import (
+    coulomb_cap,
+    hertz_coefficients,
+    linear_stiffness,
+    rotate_shear,
+    tangential_velocity,
+)
 
 
 @functools.lru_cache(maxsize=None)
@@ -102,20 +108,10 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 rj = radius[j]
                 # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
                 # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
-                alpha = touch / dist
-                vx = alpha * (velocity[j, 0] - velocity[i, 0]) - rj * (spin[j, 1] * nz - spin[j, 2] * ny) - ri * (
-                    spin[i, 1] * nz - spin[i, 2] * ny
-                )
-                vy = alpha * (velocity[j, 1] - velocity[i, 1]) - rj * (spin[j, 2] * nx - spin[j, 0] * nz) - ri * (
-                    spin[i, 2] * nx - spin[i, 0] * nz
-                )
-                vz = alpha * (velocity[j, 2] - velocity[i, 2]) - rj * (spin[j, 0] * ny - spin[j, 1] * nx) - ri * (
-                    spin[i, 0] * ny - spin[i, 1] * nx
-                )
-                vn = vx * nx + vy * ny + vz * nz
-                fsx -= ks * (vx - vn * nx) * dt
-                fsy -= ks * (vy - vn * ny) * dt
-                fsz -= ks * (vz - vn * nz) * dt
+                tx, ty, tz = tangential_velocity(velocity, spin, i, j, ri, rj, nx, ny, nz, touch / dist)
+                fsx -= ks * tx * dt
+                fsy -= ks * ty * dt
+                fsz -= ks * tz * dt
                 tan_phi = min(tan_friction[ma], tan_friction[mb])
                 fsx, fsy, fsz, slip = coulomb_cap(fsx, fsy, fsz, normal_force, tan_phi, ks)
                 energy += 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks

@@ -12,7 +12,7 @@ import math
 import numba
 
 from vppsim.engine.numba.compile import compile_variant
-from vppsim.engine.numba.laws import rotate_shear
+from vppsim.engine.numba.laws import rotate_shear, tangential_velocity
 
 
 @functools.lru_cache(maxsize=None)
@@ -65,20 +65,10 @@ def make_link_kernel(bending: bool, parallel: bool = True):
             twist = 0.5 * dt * (ox * (spin[a, 0] + spin[b, 0]) + oy * (spin[a, 1] + spin[b, 1]) + oz * (spin[a, 2] + spin[b, 2]))
             fsx, fsy, fsz = rotate_shear(shear[q, 0], shear[q, 1], shear[q, 2], ox, oy, oz, nx, ny, nz, twist)
             # Yade's avoidGranularRatcheting, as for contacts: translation scaled by (R1+R2)/(R1+R2-u_n) = (R1+R2)/d
-            alpha = (ra + rb) / dist
-            vx = alpha * (velocity[b, 0] - velocity[a, 0]) - rb * (spin[b, 1] * nz - spin[b, 2] * ny) - ra * (
-                spin[a, 1] * nz - spin[a, 2] * ny
-            )
-            vy = alpha * (velocity[b, 1] - velocity[a, 1]) - rb * (spin[b, 2] * nx - spin[b, 0] * nz) - ra * (
-                spin[a, 2] * nx - spin[a, 0] * nz
-            )
-            vz = alpha * (velocity[b, 2] - velocity[a, 2]) - rb * (spin[b, 0] * ny - spin[b, 1] * nx) - ra * (
-                spin[a, 0] * ny - spin[a, 1] * nx
-            )
-            vn = vx * nx + vy * ny + vz * nz
-            fsx -= ks * (vx - vn * nx) * dt
-            fsy -= ks * (vy - vn * ny) * dt
-            fsz -= ks * (vz - vn * nz) * dt
+            tx, ty, tz = tangential_velocity(velocity, spin, a, b, ra, rb, nx, ny, nz, (ra + rb) / dist)
+            fsx -= ks * tx * dt
+            fsy -= ks * ty * dt
+            fsz -= ks * tz * dt
             shear[q, 0] = fsx
             shear[q, 1] = fsy
             shear[q, 2] = fsz
