@@ -31,7 +31,6 @@ def load_test_module(module_name: str, file_name: str):
 def synthetic():
     """The synthetic-run module: ``synthetic.synthetic_run_result(underpressure, ...)``, ``synthetic.truncated``,
     ``synthetic.synthetic_snapshots``."""
-    # The same module name as tests/analysis/conftest.py uses, so there is one copy in the session.
     return load_test_module("vppsim_tests_synthetic", "synthetic.py")
 
 

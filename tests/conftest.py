@@ -1,5 +1,5 @@
-"""Fixtures: synthetic runs and tiny real runs (tests/store/shared_fixtures.py, loaded by path so that every test
-folder shares one copy)."""
+"""Fixtures shared by the store, analysis, report and export tests: synthetic runs and tiny real runs
+(defined in tests/store/shared_fixtures.py, loaded once by path; the test folders are not packages)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,8 @@ from pathlib import Path
 _MODULE_NAME = "vppsim_tests_shared_fixtures"
 
 if _MODULE_NAME not in sys.modules:
-    _spec = importlib.util.spec_from_file_location(
-        _MODULE_NAME, Path(__file__).resolve().parents[1] / "store" / "shared_fixtures.py"
-    )
+    _path = Path(__file__).resolve().parent / "store" / "shared_fixtures.py"
+    _spec = importlib.util.spec_from_file_location(_MODULE_NAME, _path)
     sys.modules[_MODULE_NAME] = importlib.util.module_from_spec(_spec)
     _spec.loader.exec_module(sys.modules[_MODULE_NAME])
 
