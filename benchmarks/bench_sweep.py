@@ -5,8 +5,8 @@
 Efficiency = T(1 worker) / (workers x T(workers)): 1.0 when the runs spread perfectly over the workers. Both
 timings are of whole sweeps (worker start-up, imports and Numba cache loading included) that run all 4 points
 (``force``), after a warm-up sweep that fills every worker's Numba cache slot, so compilation is not timed.
-'tiny' is the test suite's study (about a second of engine time per run, so start-up weighs heavily); 'reduced'
-is studies/quick.yaml with 2 drive cycles (about 20 s a run on an idle core).
+'tiny' is the sweep tests' study (:mod:`vppsim.sweep.tiny_study`, about a second of engine time per run, so
+start-up weighs heavily); 'reduced' is studies/quick.yaml with 2 drive cycles (about 20 s a run on an idle core).
 """
 
 from __future__ import annotations
@@ -18,24 +18,10 @@ import time
 from pathlib import Path
 
 from vppsim.sweep import run_sweep
+from vppsim.sweep.tiny_study import TINY_OVERRIDES
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 QUICK_STUDY = REPOSITORY / "studies" / "quick.yaml"
-
-#: The tiny study of tests/sweep (see TINY_OVERRIDES there): the whole protocol in about a second.
-TINY_OVERRIDES = (
-    "geometry.envelope_radius=0.004",
-    "geometry.envelope_height=0.012",
-    "geometry.foil_sphere_radius=0.0005",
-    "geometry.foil_thickness=0.001",
-    "excitation.amplitude=0.0004",
-    "granules.count=30",
-    "stages.fill.quiet_time=0.005",
-    "stages.fill.max_time=0.03",
-    "loading.hold_max_time=0.01",
-    "excitation.frequency=50",
-    "excitation.cycles=2",
-)
 
 #: studies/quick.yaml with 2 drive cycles instead of 5.
 REDUCED_OVERRIDES = ("excitation.cycles=2",)

@@ -1,4 +1,5 @@
-"""Shared pieces of the sweep tests: the tiny study, and run directories in a chosen state made by the store's
+"""Shared pieces of the sweep tests: the tiny study (:data:`~vppsim.sweep.tiny_study.TINY_OVERRIDES` of
+studies/quick.yaml) and its underpressure axis, and run directories in a chosen state made by the store's
 own RunWriter (as the pipeline makes them)."""
 
 from __future__ import annotations
@@ -11,27 +12,11 @@ from pathlib import Path
 from vppsim import __version__
 from vppsim.spec.load import dump_spec, spec_hash
 from vppsim.store.runs import RunWriter
+from vppsim.sweep.tiny_study import TINY_OVERRIDES
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 QUICK_STUDY = REPOSITORY / "studies" / "quick.yaml"
 SWEEP_STUDY = REPOSITORY / "studies" / "sweep_underpressure.yaml"
-
-#: studies/quick.yaml shrunk until the whole protocol (fill, pressurise, 2 drive cycles) runs in about a
-#: second: a 4 mm x 12 mm envelope of 0.5 mm spheres (185 of them), 30 granules, a 50 Hz drive of 0.4 mm,
-#: short fill and hold. Every geometry value is set here, so changes to quick.yaml do not resize it.
-TINY_OVERRIDES = (
-    "geometry.envelope_radius=0.004",
-    "geometry.envelope_height=0.012",
-    "geometry.foil_sphere_radius=0.0005",
-    "geometry.foil_thickness=0.001",
-    "excitation.amplitude=0.0004",
-    "granules.count=30",
-    "stages.fill.quiet_time=0.005",
-    "stages.fill.max_time=0.03",
-    "loading.hold_max_time=0.01",
-    "excitation.frequency=50",
-    "excitation.cycles=2",
-)
 
 #: An underpressure axis [Pa] over which every tiny run completes the protocol.
 UNDERPRESSURE_AXIS = "loading.underpressure=20e3,40e3,60e3,80e3"

@@ -13,6 +13,37 @@ from vppsim.accuracy.study import AccuracyTable
 #: Errors of exactly zero (the reference) are drawn at this floor so a log axis can show them.
 ERROR_FLOOR = 1e-4
 
+#: Size of every accuracy figure (width, height) [in] and the resolution of its PNG [dots per inch].
+FIGURE_SIZE = (6.4, 4.4)
+FIGURE_DPI = 120
+
+
+def _new_figure():
+    """A new (figure, axes) pair of :data:`FIGURE_SIZE` on matplotlib's Agg backend (no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(figsize=FIGURE_SIZE, constrained_layout=True)
+
+
+def _write_figure(figure, axes, path: Path | str, *, x_label: str, y_label: str, title: str) -> Path:
+    """Finish an accuracy figure (log x axis, axis labels, title, legend), write it to ``path`` as a PNG of
+    :data:`FIGURE_DPI` (parent directories created), close it and return the path."""
+    import matplotlib.pyplot as plt
+
+    axes.set_xscale("log")
+    axes.set_xlabel(x_label)
+    axes.set_ylabel(y_label)
+    axes.set_title(title, fontsize=10)
+    axes.legend(fontsize=8)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=FIGURE_DPI)
+    plt.close(figure)
+    return path
+
 
 def plot_cost_frontier(table: AccuracyTable, path: Path | str) -> Path:
     """Write a log–log plot of relative error (E_d and peak force) against wall time [s] to ``path`` (PNG).
@@ -21,16 +52,11 @@ def plot_cost_frontier(table: AccuracyTable, path: Path | str) -> Path:
     circled. The cycle-to-cycle scatter of E_d of the reference (relative) and, when measured, the
     seed-to-seed spread are drawn dotted: errors below them are noise, not fidelity.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     # Sorted by cost so the lines run along the frontier (wall times of a busy machine need not follow the ladder).
     rows = sorted(
         (row for row in table.rows if row.completed and math.isfinite(row.wall_time)), key=lambda row: row.wall_time
     )
-    figure, axes = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    figure, axes = _new_figure()
     for name, marker, label in (
         ("dissipated_energy_error", "o", "dissipated energy per cycle"),
         ("peak_force_error", "s", "peak force"),
@@ -61,30 +87,23 @@ def plot_cost_frontier(table: AccuracyTable, path: Path | str) -> Path:
             [chosen.wall_time], [max(chosen.worst_error, ERROR_FLOOR)], marker="o", markersize=14,
             markerfacecolor="none", markeredgecolor="red", linestyle="none", label="cheapest within tolerance",
         )
-    axes.set_xscale("log")
     axes.set_yscale("log")
-    axes.set_xlabel("wall time of the run [s]")
-    axes.set_ylabel("relative error against the finest rung")
-    axes.set_title(f"{table.study}: cost frontier along {table.field}", fontsize=10)
-    axes.legend(fontsize=8)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+    return _write_figure(
+        figure,
+        axes,
+        path,
+        x_label="wall time of the run [s]",
+        y_label="relative error against the finest rung",
+        title=f"{table.study}: cost frontier along {table.field}",
+    )
 
 
 def plot_rate_dependence(points, path: Path | str, *, study: str = "") -> Path:
     """Write E_d per cycle [mJ] (± cycle-to-cycle std) against the inertial number I (log x) to ``path``,
     each point labelled with its drive frequency; the quasi-static bound I = 1e-3 is dashed.
     ``points``: :class:`vppsim.accuracy.rate.RatePoint` sequence."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     done = [point for point in points if point.completed]
-    figure, axes = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
+    figure, axes = _new_figure()
     axes.errorbar(
         [point.inertial_number for point in done],
         [1e3 * point.dissipated_energy for point in done],
@@ -98,13 +117,12 @@ def plot_rate_dependence(points, path: Path | str, *, study: str = "") -> Path:
             textcoords="offset points", xytext=(4, 4), fontsize=8,
         )
     axes.axvline(1e-3, color="grey", linestyle="--", linewidth=1, label="I = 1e-3 (quasi-static below)")
-    axes.set_xscale("log")
-    axes.set_xlabel("inertial number I = γ̇ d √(ρ/p)  (ρ with mass scaling)")
-    axes.set_ylabel("dissipated energy per cycle [mJ]")
-    axes.set_title(f"{study}: rate dependence of the loop", fontsize=10)
-    axes.legend(fontsize=8)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+    return _write_figure(
+        figure,
+        axes,
+        path,
+        x_label="inertial number I = γ̇ d √(ρ/p)  (ρ with mass scaling)",
+        y_label="dissipated energy per cycle [mJ]",
+        title=f"{study}: rate dependence of the loop",
+    )
+

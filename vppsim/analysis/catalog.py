@@ -18,6 +18,7 @@ from vppsim.analysis.loops import (
     summary,
 )
 from vppsim.store.catalog import scan_runs, spec_differences
+from vppsim.store.dataset import PROVENANCE_ATTRIBUTES
 from vppsim.store.runs import DEFAULT_STALE_AFTER, RUN_FILE, RunState
 
 #: Metrics shown per run by :func:`list_runs` (steady-state means).
@@ -172,29 +173,9 @@ def metrics_for_file(path: Path | str, *, frequency: float | None = None) -> dic
     return result
 
 
-#: Global attributes of run.nc shown as provenance (report table, ``vppsim metrics``).
-PROVENANCE_ATTRIBUTES: tuple[str, ...] = (
-    "study_name",
-    "backend",
-    "vppsim_version",
-    "engine_version",
-    "spec_hash",
-    "seed",
-    "time_step",
-    "threads",
-    "wall_time",
-    "particle_steps",
-    "host",
-    "python_version",
-    "numba_version",
-    "completed",
-    "failure",
-    "history",
-)
-
-
 def provenance(dataset: xr.Dataset) -> dict[str, Any]:
-    """The :data:`PROVENANCE_ATTRIBUTES` present in a run dataset, as JSON-safe Python values."""
+    """The :data:`~vppsim.store.dataset.PROVENANCE_ATTRIBUTES` present in a run dataset, as JSON-safe Python
+    values."""
     values = {}
     for name in PROVENANCE_ATTRIBUTES:
         if name in dataset.attrs:

@@ -38,29 +38,33 @@ CONVENTIONS = "CF-1.10"
 #: Attributes every RunResult must carry (see the RunResult docstring).
 REQUIRED_RESULT_ATTRIBUTES: tuple[str, ...] = ("backend", "time_step", "threads", "wall_time", "particle_steps")
 
+#: Global attributes of a run dataset that say where it came from (study, software versions, spec hash, seed,
+#: numerics, machine, outcome, CF history), in the order tools show them (report table, ``vppsim metrics``).
+PROVENANCE_ATTRIBUTES: tuple[str, ...] = (
+    "study_name",
+    "backend",
+    "vppsim_version",
+    "engine_version",
+    "spec_hash",
+    "seed",
+    "time_step",
+    "threads",
+    "wall_time",
+    "particle_steps",
+    "host",
+    "python_version",
+    "numba_version",
+    "completed",
+    "failure",
+    "history",
+)
+
+#: Provenance attributes the backend reports in ``RunResult.attrs`` and :func:`result_to_dataset` passes through.
+BACKEND_PROVENANCE_ATTRIBUTES: frozenset[str] = frozenset({"engine_version"})
+
 #: Global attributes written by :func:`result_to_dataset` itself; backend attributes may not override them.
-RESERVED_ATTRIBUTES: frozenset[str] = frozenset(
-    {
-        "Conventions",
-        "title",
-        "history",
-        "source",
-        "backend",
-        "vppsim_version",
-        "spec",
-        "spec_hash",
-        "study_name",
-        "seed",
-        "time_step",
-        "threads",
-        "wall_time",
-        "particle_steps",
-        "host",
-        "python_version",
-        "numba_version",
-        "completed",
-        "failure",
-    }
+RESERVED_ATTRIBUTES: frozenset[str] = (
+    frozenset({"Conventions", "title", "source", "spec", *PROVENANCE_ATTRIBUTES}) - BACKEND_PROVENANCE_ATTRIBUTES
 )
 
 STAGE_LOG_DIMENSION = "stage_index"
