@@ -66,7 +66,7 @@ numerics:
   neighbour_skin: 0.2
   threads: 0                   # all cores
   seed: 1
-  max_overlap_ratio: 0.1
+  max_overlap_ratio: 0.25       # guard; the driven rings press outer granules to ~0.1 r_kf
 
 output:
   sample_interval: null        # default: 200 samples per drive cycle

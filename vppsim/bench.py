@@ -7,11 +7,14 @@ Scenes:
 * ``quick`` — the whole protocol of studies/quick.yaml; each stage's rate is reported;
 * ``table1`` — the Table 1 damper (9163 foil spheres + granules), timed over the first steps of filling.
 
-Timings are wall-clock and noisy; compare only entries of one run (ratios), never against fixed limits.
+Timings are wall-clock and noisy; compare only entries of one run (ratios), never against fixed limits. Each
+entry is the best of ``repeats`` timed windows, taken in turn across the entries (a slow spell of a shared
+machine then hits one window of each entry, and the best window is the one it missed).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from pathlib import Path
@@ -52,11 +55,26 @@ def _simulation(scene: Scene, threads: int, parallel: bool | None = None) -> Sim
     return sim
 
 
+#: Timed windows per entry; the entry reports the fastest.
+REPEATS = 3
+
+
 def _time_steps(sim: Simulation, steps: int) -> float:
     sim.advance(10)  # compile (or load from cache) and warm up outside the timed window
     start = time.perf_counter()
     sim.advance(steps)
     return time.perf_counter() - start
+
+
+def _best_times(simulations: list[Simulation], steps: int, repeats: int) -> list[float]:
+    """Shortest wall time [s] of ``steps`` steps of each simulation over ``repeats`` rounds, one window of each
+    simulation per round. Every window starts from a copy of the simulation as given, so all windows of an entry
+    do the same work (a packing's contacts open and close as it evolves, and the cost with them)."""
+    best = [float("inf")] * len(simulations)
+    for _ in range(repeats):
+        for k, sim in enumerate(simulations):
+            best[k] = min(best[k], _time_steps(copy.deepcopy(sim), steps))
+    return best
 
 
 def settled_column() -> Simulation:
@@ -66,30 +84,36 @@ def settled_column() -> Simulation:
     return sim
 
 
-def bench_column(threads_list: list[int], steps: int, effects: bool = True) -> list[BenchEntry]:
+def bench_column(threads_list: list[int], steps: int, effects: bool = True, repeats: int = REPEATS) -> list[BenchEntry]:
     """Rates of the settled column for each thread count, then (``effects``) the cost of each effect on one thread."""
     settled = settled_column()
     scene = dataclasses.replace(settled.scene, positions=settled.bodies.position.copy())
     contacts = settled.contact_count()
-    entries = []
+    simulations = []
     for threads in threads_list:
         sim = _simulation(scene, threads, parallel=threads > 1)
         sim.pairs = settled.pairs  # the first rebuild carries the settled shear history over
-        wall = _time_steps(sim, steps)
-        entries.append(
-            BenchEntry(
-                "column", "numba", threads, scene.n_particles, steps, wall, steps * scene.n_particles / wall,
-                note=f"{contacts / scene.n_particles:.2f} contacts per granule",
-            )
+        simulations.append(sim)
+    walls = _best_times(simulations, steps, repeats)
+    entries = [
+        BenchEntry(
+            "column", "numba", threads, scene.n_particles, steps, wall, steps * scene.n_particles / wall,
+            note=f"{contacts / scene.n_particles:.2f} contacts per granule",
         )
+        for threads, wall in zip(threads_list, walls)
+    ]
     if effects:
-        entries.extend(_effect_costs(scene, steps))
+        entries.extend(_effect_costs(scene, steps, repeats))
     return entries
 
 
-def _effect_costs(scene: Scene, steps: int) -> list[BenchEntry]:
-    """The column with one effect switched off at a time (one thread): the difference is that effect's cost."""
-    entries = []
+def _effect_costs(scene: Scene, steps: int, repeats: int) -> list[BenchEntry]:
+    """The column with one effect switched off at a time (one thread): the difference is that effect's cost.
+
+    The difference also holds the effect's influence on the state: without the cylinder or the damping the
+    packing's stressed contacts open within the window (contact time ≈ 2 µs, window 1000 × 0.3 µs), and open
+    contacts cost less than touching ones.
+    """
     variants = {
         "all effects": {},
         "without friction": {"friction": False},
@@ -97,16 +121,15 @@ def _effect_costs(scene: Scene, steps: int) -> list[BenchEntry]:
         "without gravity": {"gravity": False},
         "without the cylinder wall": {"cylinder_wall": False},
     }
-    for label, changes in variants.items():
-        variant = dataclasses.replace(scene, effects=dataclasses.replace(scene.effects, **changes))
-        sim = _simulation(variant, 1, parallel=False)
-        wall = _time_steps(sim, steps)
-        entries.append(
-            BenchEntry(
-                "column", "numba", 1, scene.n_particles, steps, wall, steps * scene.n_particles / wall, note=label
-            )
-        )
-    return entries
+    simulations = [
+        _simulation(dataclasses.replace(scene, effects=dataclasses.replace(scene.effects, **changes)), 1, parallel=False)
+        for changes in variants.values()
+    ]
+    walls = _best_times(simulations, steps, repeats)
+    return [
+        BenchEntry("column", "numba", 1, scene.n_particles, steps, wall, steps * scene.n_particles / wall, note=label)
+        for label, wall in zip(variants, walls)
+    ]
 
 
 def bench_study(name: str, study: Path, overrides: list[str], threads: int, steps: int | None) -> list[BenchEntry]:
@@ -136,12 +159,13 @@ def bench_study(name: str, study: Path, overrides: list[str], threads: int, step
     return entries
 
 
-def run_benchmarks(scenes: list[str], threads_list: list[int], steps: int) -> list[BenchEntry]:
-    """All requested benchmark entries, in one process (so their ratios are meaningful)."""
+def run_benchmarks(scenes: list[str], threads_list: list[int], steps: int, repeats: int = REPEATS) -> list[BenchEntry]:
+    """All requested benchmark entries, in one process (so their ratios are meaningful); ``repeats`` timed
+    windows per column entry."""
     entries: list[BenchEntry] = []
     for scene in scenes:
         if scene == "column":
-            entries += bench_column(threads_list, steps)
+            entries += bench_column(threads_list, steps, repeats=repeats)
         elif scene == "quick":
             entries += bench_study("quick", STUDIES / "quick.yaml", [], max(threads_list), None)
         elif scene == "table1":

@@ -281,6 +281,9 @@ def bench(
     scenes: Annotated[str, typer.Option("--scenes", help="Comma-separated: column, quick, table1.")] = "column",
     threads: Annotated[str, typer.Option("--threads", help="Comma-separated thread counts.")] = "1,2",
     steps: Annotated[int, typer.Option("--steps", help="Timed steps per entry (column, table1).")] = 1000,
+    repeats: Annotated[
+        int, typer.Option("--repeats", min=1, help="Timed windows per column entry, taken in turn; the fastest counts.")
+    ] = 3,
     backends: Annotated[str, typer.Option("--backends", help="Comma-separated: numba, yade.")] = "numba",
     as_json: Annotated[bool, typer.Option("--json", help="Print {results: [...], speedup}.")] = False,
 ) -> None:
@@ -288,7 +291,7 @@ def bench(
     from vppsim.bench import run_benchmarks, speedup
 
     thread_counts = [int(t) for t in threads.split(",")]
-    entries = [entry.as_dict() for entry in run_benchmarks(scenes.split(","), thread_counts, steps)]
+    entries = [entry.as_dict() for entry in run_benchmarks(scenes.split(","), thread_counts, steps, repeats)]
     if "yade" in backends.split(","):
         from vppsim.engine.yade.bench import benchmark_yade
 

@@ -180,12 +180,13 @@ class NumericsSpec(_Section):
     threads: int = Field(0, ge=0, description="Engine threads (0 = all cores).")
     seed: int = Field(1, ge=0, description="Seed of the granule placement.")
     max_overlap_ratio: float = Field(
-        0.1,
+        0.25,
         gt=0,
         lt=1,
         description=(
             "Runtime guard: stop when an overlap exceeds this fraction of the smaller radius. The soft foil spheres "
-            "(E_kf) pressed by the driven rings reach a few per cent in sound runs; a diverging run passes 10 %."
+            "(E_kf) of the driven rings pressing the outer granules reach 8-11 % of r_kf in sound runs (Table 1 at "
+            "0.06 MPa); a diverging run passes 25 % within a few steps."
         ),
     )
 

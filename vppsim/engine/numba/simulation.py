@@ -143,6 +143,7 @@ class Simulation:
     def advance(self, n_steps: int) -> None:
         """Advance ``n_steps`` time steps under the current controls; raises SimulationUnstable on the guard."""
         advance = build_advance(self.effects, self.parallel)
+        numba.set_num_threads(self.threads)  # per call: another Simulation of this process may have set its own
         kinetic_at_start = self.kinetic_energy()
         done = 0
         while done < n_steps:
