@@ -41,14 +41,23 @@ def test_ladders_run_coarse_to_fine_with_the_finest_last():
     assert [rung.value for rung in build_ladder("scaling", field="numerics.time_scaling")] == [4.0, 2.0, 1.0, 0.5]
 
 
-def test_resolution_rungs_keep_the_foil_at_eq1_and_rederive_the_lattice():
-    """t_f = 2 r_kf on every rung; Eqs 7-10 give n_kfc = floor(2 pi s_r / 2 r_kf), n_kfh = floor(s_h / 2 r_kf)."""
+def test_resolution_rungs_keep_the_foil_thickness_and_rederive_the_lattice():
+    """The default rungs are r_kf x (1, 7/8, 3/4, 5/8) of the study; t_f stays the study's (Eq 1 keeps holding, and
+    E_kf of Eq 2 keeps the link stiffness E_f t_f); Eqs 7-10 give n_kfc = floor(2 pi s_r / 2 r_kf), n_kfh =
+    floor(s_h / 2 r_kf)."""
     spec = load_spec(QUICK_STUDY)
-    for rung in build_ladder("resolution", [0.0004, 0.0003]):
-        assert rung.overrides["geometry.foil_thickness"] == pytest.approx(2 * rung.value)
-        derived = derived_quantities(spec_with(spec, dict(rung.overrides)))
+    rungs = build_ladder("resolution", study_value=spec.geometry.foil_sphere_radius)
+    assert [rung.value for rung in rungs] == pytest.approx([0.0004, 0.00035, 0.0003, 0.00025])
+    for rung in rungs:
+        assert set(rung.overrides) == {"geometry.foil_sphere_radius"}
+        rung_spec = spec_with(spec, dict(rung.overrides))
+        assert rung_spec.geometry.foil_thickness == spec.geometry.foil_thickness
+        derived = derived_quantities(rung_spec)
         assert derived["n_kfc"] == math.floor(2 * math.pi * 0.006 / (2 * rung.value) + 1e-9)
         assert derived["n_kfh"] == math.floor(0.02 / (2 * rung.value) + 1e-9)
+        assert derived["link_normal_stiffness"] == pytest.approx(
+            spec.foil.young_modulus * spec.geometry.foil_thickness, rel=1e-12
+        )
     assert derived_quantities(spec)["n_kfc"] == 47  # quick.yaml: r_kf = 0.4 mm
 
 

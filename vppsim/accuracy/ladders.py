@@ -43,8 +43,13 @@ DEFAULT_LADDERS: dict[str, dict[str, tuple[float, ...]]] = {
         "numerics.time_scaling": (4.0, 2.0, 1.0, 0.5),
         "excitation.frequency": (80.0, 40.0, 20.0, 10.0),
     },
-    "resolution": {"geometry.foil_sphere_radius": (0.00045, 0.0004, 0.00035, 0.0003)},
+    # Factors on the study's r_kf (a resolution ladder only refines): the foil keeps its thickness t_f, so Eq 1
+    # (t_f >= 2 r_kf) holds on every rung when it holds for the study, and E_kf of Eq 2 keeps E_f t_f fixed.
+    "resolution": {"geometry.foil_sphere_radius": (1.0, 0.875, 0.75, 0.625)},
 }
+
+#: Axes whose default rungs are factors on the study's own value of the field.
+RELATIVE_DEFAULTS: frozenset[str] = frozenset({"resolution"})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,10 +64,7 @@ class Rung:
 
 def _rung(field: str, value: float) -> Rung:
     value = float(value)
-    overrides: dict[str, Any] = {field: value}
-    if field == "geometry.foil_sphere_radius":
-        overrides["geometry.foil_thickness"] = 2.0 * value  # Eq 1 at its limit, t_f = 2 r_kf
-    return Rung(label=f"{field.rsplit('.', 1)[-1]}={value:.6g}", value=value, overrides=overrides)
+    return Rung(label=f"{field.rsplit('.', 1)[-1]}={value:.6g}", value=value, overrides={field: value})
 
 
 def axis_field(axis: str, field: str | None = None) -> str:
@@ -77,14 +79,25 @@ def axis_field(axis: str, field: str | None = None) -> str:
     return field
 
 
-def build_ladder(axis: str, values: Sequence[float] | None = None, *, field: str | None = None) -> list[Rung]:
+def build_ladder(
+    axis: str, values: Sequence[float] | None = None, *, field: str | None = None, study_value: float | None = None
+) -> list[Rung]:
     """The rungs of ``axis``, ordered coarse → fine (the last is the reference).
 
-    ``values``: the axis field's values (default: :data:`DEFAULT_LADDERS`); they are sorted by fidelity, so
-    any order works. At least two distinct values are needed. Raises UserError otherwise.
+    ``values``: the axis field's values (default: :data:`DEFAULT_LADDERS`; for the axes in
+    :data:`RELATIVE_DEFAULTS` the defaults are factors on ``study_value``, the study's own value of the field,
+    which is then required); they are sorted by fidelity, so any order works. At least two distinct values are
+    needed. Raises UserError otherwise.
     """
     field = axis_field(axis, field)
-    chosen = tuple(values) if values is not None else DEFAULT_LADDERS[axis][field]
+    if values is not None:
+        chosen = tuple(values)
+    elif axis in RELATIVE_DEFAULTS:
+        if study_value is None:
+            raise ValueError(f"the default {axis} ladder is relative: pass the study's {field} as study_value")
+        chosen = tuple(factor * study_value for factor in DEFAULT_LADDERS[axis][field])
+    else:
+        chosen = DEFAULT_LADDERS[axis][field]
     distinct = sorted({float(value) for value in chosen}, reverse=True)
     if len(distinct) < 2:
         raise UserError(f"an accuracy ladder needs at least two distinct values of {field}, got {list(chosen)}.")

@@ -247,6 +247,14 @@ def _relative_error(value: float, reference: float) -> float:
     return abs(value - reference) / abs(reference)
 
 
+def _field_value(spec: StudySpec, field: str) -> float | None:
+    """The study's value of a dotted spec field (None where it is unset)."""
+    value: Any = spec
+    for part in field.split("."):
+        value = getattr(value, part)
+    return None if value is None else float(value)
+
+
 def accuracy_study(
     spec: StudySpec,
     axis: str,
@@ -271,7 +279,7 @@ def accuracy_study(
     if not tolerance > 0.0:
         raise UserError(f"the tolerance must be positive, got {tolerance}.")
     field = axis_field(axis, field)
-    rungs: list[Rung] = build_ladder(axis, ladder, field=field)
+    rungs: list[Rung] = build_ladder(axis, ladder, field=field, study_value=_field_value(spec, field))
     measured = []
     for index, rung in enumerate(rungs):
         if progress is not None:

@@ -169,7 +169,11 @@ class NumericsSpec(_Section):
     mass_scaling: float = Field(
         100.0,
         ge=1,
-        description="All densities x this (raises the critical step by its square root). CHOICE: 100; see README 'Accuracy and cost'.",
+        description=(
+            "All densities x this (raises the critical step by its square root). CHOICE: 100, for speed; it adds "
+            "inertia that overstates E_d by ~80 % on the quick study, 10 is within 1.2 % of the physical densities "
+            "(README 'Accuracy and cost')."
+        ),
     )
     time_scaling: float = Field(
         1.0, gt=0, description="Protocol speed-up: drive frequency x this, ramp and hold times / this."
