@@ -85,7 +85,10 @@ HARD_CASES: tuple[HardCase, ...] = (
     HardCase("pressure-step", ("loading.ramp_time=0.0",)),
     HardCase("polydisperse-20pct", ("granules.radius_spread=0.2",)),
     HardCase("time-step-0.9-limit", (), time_step_fraction=0.9),
-    HardCase("no-granules", ("granules.count=none",)),
+    # An empty envelope has nothing to lean on: under underpressure it collapses into folds (chaotic, see the
+    # collapsed case); inflated by a small overpressure it is the empty envelope's steady, well-posed loop.
+    HardCase("no-granules", ("granules.count=none", "loading.underpressure=-0.01e6")),
+    HardCase("no-granules-collapsed", ("granules.count=none",)),
     # 7 granules of 2 mm in an envelope of ~7 mm inner diameter: one layer on the bottom plate.
     HardCase("single-layer", ("granules.count=7",)),
 )

@@ -51,7 +51,8 @@ def test_forced_unstable_time_step_stops_cleanly_and_keeps_the_partial_run(tmp_p
 
     assert finished.returncode == RUN_FAILED_EXIT_CODE, finished.stderr
     assert "Traceback" not in finished.stderr
-    assert "error: overlap" in finished.stderr and "exceeded the guard 0.1" in finished.stderr
+    guard = load_spec(QUICK_STUDY).numerics.max_overlap_ratio
+    assert "error: overlap" in finished.stderr and f"exceeded the guard {guard:.3g}" in finished.stderr
     assert "time_step_safety" in finished.stderr  # the fix is named
     assert "The partial result is kept in run.nc (completed = 0)." in finished.stderr
     assert finished.stdout.startswith("FAILED: ")
