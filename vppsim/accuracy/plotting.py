@@ -125,4 +125,3 @@ def plot_rate_dependence(points, path: Path | str, *, study: str = "") -> Path:
         y_label="dissipated energy per cycle [mJ]",
         title=f"{study}: rate dependence of the loop",
     )
-
