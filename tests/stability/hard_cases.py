@@ -27,8 +27,7 @@ import xarray as xr
 from vppsim.analysis.loops import add_cycle_metrics
 from vppsim.engine.numba.backend import StageRunner
 from vppsim.engine.numba.recorder import HistoryRecorder
-from vppsim.engine.numba.simulation import SimulationUnstable
-from vppsim.engine.result import STAGE_NAMES, RunResult, StageRecord
+from vppsim.engine.result import RunResult
 from vppsim.scene.build import build_protocol, build_scene
 from vppsim.scene.scene import ParticleKind
 from vppsim.scene.timestep import critical_time_step
@@ -176,10 +175,9 @@ class _ForkingRunner(StageRunner):
 
     def start(self) -> None:
         self.recorder = OverlapRecorder(self.sim, self.recorder.attrs)
-        self.recorder.sample("build", 0.0)
-        self.recorder.stages.append(StageRecord("build", 0, 0.0, 0.0, f"{self.scene.n_particles} particles"))
-        if self.protocol.fill is not None:
-            self._stage("fill", self._fill)
+        filled = self.run_stages(("build", "fill"))
+        if filled.failure:
+            raise RuntimeError(f"the shared fill failed: {filled.failure}")
 
     def halve_time_step(self) -> None:
         self.time_step *= 0.5
@@ -187,13 +185,7 @@ class _ForkingRunner(StageRunner):
         self.recorder.attrs["time_step"] = self.time_step
 
     def finish(self) -> RunResult:
-        try:
-            self._stage("pressurise", self._pressurise)
-            self._stage("oscillate", self._oscillate)
-        except SimulationUnstable as error:
-            self.recorder.sample(STAGE_NAMES[self.recorder.stage[-1]], self.pressure)
-            return self._result(completed=False, failure=str(error))
-        return self._result(completed=True)
+        return self.run_stages(("pressurise", "oscillate"))
 
 
 def case_spec(case: HardCase, *, reduced: bool = True, extra: tuple[str, ...] = ()) -> StudySpec:

@@ -165,17 +165,26 @@ class StageRunner:
 
     # -- the stages ------------------------------------------------------------------------------------
     def run(self) -> RunResult:
+        """All stages of the protocol; the result (incomplete, with the failure, if the runtime guard tripped)."""
+        return self.run_stages(STAGE_NAMES)
+
+    def run_stages(self, stages: tuple[str, ...]) -> RunResult:
+        """Run ``stages`` (consecutive names of :data:`STAGE_NAMES`, in order; the fill is skipped when the
+        protocol has none) and return the result so far: completed once the oscillate stage has run."""
+        bodies = {"fill": self._fill, "pressurise": self._pressurise, "oscillate": self._oscillate}
         try:
-            self.recorder.sample("build", 0.0)
-            self.recorder.stages.append(StageRecord("build", 0, 0.0, 0.0, f"{self.scene.n_particles} particles"))
-            if self.protocol.fill is not None:
-                self._stage("fill", self._fill)
-            self._stage("pressurise", self._pressurise)
-            self._stage("oscillate", self._oscillate)
+            for name in stages:
+                if name == "build":
+                    self.recorder.sample("build", 0.0)
+                    self.recorder.stages.append(
+                        StageRecord("build", 0, 0.0, 0.0, f"{self.scene.n_particles} particles")
+                    )
+                elif name != "fill" or self.protocol.fill is not None:
+                    self._stage(name, bodies[name])
         except SimulationUnstable as error:
             self.recorder.sample(STAGE_NAMES[self.recorder.stage[-1]], self.pressure)
             return self._result(completed=False, failure=str(error))
-        return self._result(completed=True)
+        return self._result(completed=STAGE_NAMES[-1] in stages)
 
     def _granules_calm(self, threshold_per_granule: float) -> bool:
         granules = self.sim.bodies.kind == ParticleKind.GRANULE
