@@ -103,6 +103,14 @@ def plane(
     return PlaneWall(kind, np.array([0.0, 0.0, z]), unit, motion, young_modulus, poisson_ratio, friction_angle)
 
 
+def _column_in_cylinder(positions: np.ndarray, radius: float, cylinder_radius: float) -> Scene:
+    """Granules of ``radius`` [m] at ``positions`` (n, 3) [m] in a rigid cylinder of ``cylinder_radius`` [m] on
+    the plate z = 0, under gravity with local damping (the benchmark column's scene)."""
+    return granular_scene(
+        positions, radius, planes=[plane(0.0)], cylinder_radius=cylinder_radius, gravity=9.81, local_damping=True
+    )
+
+
 def column_scene(n_granules: int = 10_000, radius: float = 0.001, *, seed: int = 1) -> Scene:
     """The benchmark ``column``: a dense frictional column of granules in a rigid cylinder on a plate.
 
@@ -130,14 +138,7 @@ def column_scene(n_granules: int = 10_000, radius: float = 0.001, *, seed: int =
         layer += 1
     positions = np.concatenate(positions)[:n_granules]
     positions += rng.uniform(-1e-9, 1e-9, size=positions.shape) * radius
-    return granular_scene(
-        positions,
-        radius,
-        planes=[plane(0.0)],
-        cylinder_radius=cylinder_radius,
-        gravity=9.81,
-        local_damping=True,
-    )
+    return _column_in_cylinder(positions, radius, cylinder_radius)
 
 
 POURED_COLUMN = Path(__file__).resolve().parent.parent / "data" / "column_10000.npz"
@@ -154,11 +155,4 @@ def poured_column_scene() -> Scene:
         positions = data["positions"]
         radius = float(data["radius"])
         cylinder_radius = float(data["cylinder_radius"])
-    return granular_scene(
-        positions,
-        radius,
-        planes=[plane(0.0)],
-        cylinder_radius=cylinder_radius,
-        gravity=9.81,
-        local_damping=True,
-    )
+    return _column_in_cylinder(positions, radius, cylinder_radius)
