@@ -47,7 +47,7 @@ _FOIL_CONTACT = (
 )
 
 #: (test, case) -> what was measured (reduced scene, seed 1, session 2 engine), for the bounds a case does not
-#: meet. Time-step entries that pass with this engine stay listed (non-strict) where they sit at the bound.
+#: meet. Cases that meet a bound are not listed, so their test asserts it for real.
 MEASURED_EXCEPTIONS: dict[tuple[str, str], str] = {
     ("overlap", "reference"): _FOIL_CONTACT.format("1.64 %, 1.89 %"),
     ("overlap", "underpressure-0.09MPa"): _FOIL_CONTACT.format("2.37 %, 1.62 %"),
@@ -59,12 +59,10 @@ MEASURED_EXCEPTIONS: dict[tuple[str, str], str] = {
     ("overlap", "pressure-step"): _FOIL_CONTACT.format("0.97 %, 1.17 %"),
     ("overlap", "time-step-0.9-limit"): _FOIL_CONTACT.format("1.25 %, 1.46 %"),
     ("overlap", "polydisperse-20pct"): _FOIL_CONTACT.format("2.79 %, 2.79 %") + "; granule-granule 1.41 %",
-    ("time-step", "underpressure-0.09MPa"): "half-step change 20.4 % vs seed spread 20.3 % (session 1; passes now)",
-    ("time-step", "underpressure-0.2MPa"): "half-step change 20.8 % vs seed spread 20.3 % (session 1; passes now)",
-    ("time-step", "single-layer"): "half-step change 29 % (0.69 vs 0.89 mJ) in session 1; passes now",
     ("time-step", "no-granules-collapsed"): (
-        "half-step change 16-42 %: the empty envelope collapses under the underpressure into a fold pattern that "
-        "differs between the twins; over 8 cycles E_d per cycle wanders 0.43-0.65 mJ (dt) and 0.55-1.09 mJ (dt/2)"
+        "half-step change 17.5 % (0.48 vs 0.56 mJ, cycles 2-3) and 42 % over cycles 2-8: the empty envelope "
+        "collapses under the underpressure into a fold pattern that differs between the twins; over 8 cycles E_d "
+        "per cycle wanders 0.43-0.65 mJ (dt) and 0.55-1.09 mJ (dt/2)"
     ),
 }
 
