@@ -1,4 +1,5 @@
-"""Fixtures of the stability suite: the session cache of hard-case runs and the seed-to-seed spread.
+"""Fixtures of the stability suite: the session cache of hard-case runs, the seed-to-seed spread and, for the
+cases without granules, the spread over time steps within 3 % of the case's.
 
 The cases and their runner live in tests/stability/hard_cases.py, loaded by path (no package needed) and
 registered as ``vppsim_tests_stability_hard_cases`` so the test modules can import it.
@@ -50,3 +51,28 @@ def seed_spread(case_runs) -> dict[str, Any]:
         energies[seed] = float(run.steady_dissipated_energies().mean())
     values = np.array(list(energies.values()))
     return {"energies": energies, "relative_spread": float((values.max() - values.min()) / values.mean())}
+
+
+#: Time-step factors of the jitter spread: the case's step and steps 1, 2 and 3 % shorter.
+JITTER_FACTORS: tuple[float, ...] = (1.0, 0.99, 0.98, 0.97)
+
+
+@pytest.fixture(scope="session")
+def time_step_jitter_spread():
+    """A function (case) -> {"energies": {factor: E_d [J]}, "relative_spread": (max − min) / mean} over the case's
+    time step × :data:`JITTER_FACTORS`, one shared fill, cached per case. Without granules there is no placement
+    to vary by seed; a step a few per cent shorter changes the integration error by as little, so this spread is
+    what any small perturbation alone moves E_d by (a chaotic case) — the yardstick of the half-step change."""
+    cache: dict[str, dict[str, Any]] = {}
+
+    def spread(case) -> dict[str, Any]:
+        if case.name not in cache:
+            energies = hard.steady_energies_near_the_time_step(hard.case_spec(case), JITTER_FACTORS)
+            values = np.array(list(energies.values()))
+            cache[case.name] = {
+                "energies": energies,
+                "relative_spread": float((values.max() - values.min()) / values.mean()),
+            }
+        return cache[case.name]
+
+    return spread

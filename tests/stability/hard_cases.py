@@ -11,7 +11,9 @@ additions that only observe or branch, never change the physics:
 * :func:`run_with_half_step_twin` fills once, then forks the runner: the case goes on with its time step,
   the twin with half of it, through pressurise and drive. Pouring the granules with another step gives
   another random packing (as another seed would); forking keeps the packing, so the twin's difference is
-  the integration error of the loop. The seed-to-seed spread is measured separately (test_seed_spread).
+  the integration error of the loop. The seed-to-seed spread is measured separately (the seed_spread
+  fixture), and for the cases without granules the spread over time steps within 3 % of the case's
+  (:func:`steady_energies_near_the_time_step`, the time_step_jitter_spread fixture).
 """
 
 from __future__ import annotations
@@ -179,8 +181,8 @@ class _ForkingRunner(StageRunner):
         if filled.failure:
             raise RuntimeError(f"the shared fill failed: {filled.failure}")
 
-    def halve_time_step(self) -> None:
-        self.time_step *= 0.5
+    def scale_time_step(self, factor: float) -> None:
+        self.time_step *= factor
         self.sim.params = self.sim.params._replace(time_step=self.time_step)
         self.recorder.attrs["time_step"] = self.time_step
 
@@ -209,7 +211,7 @@ def run_with_half_step_twin(spec: StudySpec) -> tuple[CaseRun, CaseRun]:
     bottom = min(plane.point[2] for plane in scene.planes)
     heights = runner.sim.bodies.position[granules, 2] - bottom
     twin = copy.deepcopy(runner)
-    twin.halve_time_step()
+    twin.scale_time_step(0.5)
     runs = []
     for branch in (runner, twin):
         result = branch.finish()
@@ -240,6 +242,24 @@ def run_single(spec: StudySpec) -> CaseRun:
         time_step_limit=runner.time_step_limit,
         granule_heights_after_fill=np.empty(0),
     )
+
+
+def steady_energies_near_the_time_step(spec: StudySpec, factors: tuple[float, ...]) -> dict[float, float]:
+    """Mean steady dissipated energy [J] of ``spec`` run with its time step × each of ``factors`` after one
+    shared fill: {factor: E_d}. Factors a few per cent from 1 change the integration error by as little; what
+    they move E_d by is the system's sensitivity to any small perturbation (chaos), not convergence."""
+    scene = build_scene(spec)
+    runner = _ForkingRunner(scene, build_protocol(spec), None, None, {})
+    runner.start()
+    energies = {}
+    for factor in factors:
+        branch = copy.deepcopy(runner)
+        branch.scale_time_step(factor)
+        result = branch.finish()
+        if not result.completed:
+            raise RuntimeError(f"the run at {factor} x the time step stopped: {result.failure}")
+        energies[factor] = float(np.mean(_dataset(result, spec)["dissipated_energy"].values[TRANSIENT_CYCLES:]))
+    return energies
 
 
 class CaseRuns:
