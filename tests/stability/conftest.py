@@ -40,17 +40,29 @@ def case_runs():
     return hard.CaseRuns()
 
 
-@pytest.fixture(scope="session")
-def seed_spread(case_runs) -> dict[str, Any]:
-    """Steady dissipated energy of the reduced reference case for seeds 1, 2, 3 and its relative spread
-    (max − min) / mean: how much the granule placement alone moves E_d."""
-    reference = next(case for case in hard.HARD_CASES if case.name == "reference")
-    energies = {1: float(case_runs.get(reference)[0].steady_dissipated_energies().mean())}
-    for seed in SPREAD_SEEDS:
-        run = hard.run_single(hard.case_spec(reference, extra=(f"numerics.seed={seed}",)))
-        energies[seed] = float(run.steady_dissipated_energies().mean())
+def _relative_spread(energies: dict) -> dict[str, Any]:
     values = np.array(list(energies.values()))
     return {"energies": energies, "relative_spread": float((values.max() - values.min()) / values.mean())}
+
+
+@pytest.fixture(scope="session")
+def seed_spread(case_runs):
+    """A function (reduced=True) -> {"energies": {seed: E_d [J]}, "relative_spread": (max − min) / mean}: the
+    steady dissipated energy of the reference case (reduced or full size) for seeds 1, 2, 3, cached per size —
+    how much the granule placement alone moves E_d."""
+    reference = next(case for case in hard.HARD_CASES if case.name == "reference")
+    cache: dict[bool, dict[str, Any]] = {}
+
+    def spread(reduced: bool = True) -> dict[str, Any]:
+        if reduced not in cache:
+            energies = {1: float(case_runs.get(reference, reduced)[0].steady_dissipated_energies().mean())}
+            for seed in SPREAD_SEEDS:
+                spec = hard.case_spec(reference, reduced=reduced, extra=(f"numerics.seed={seed}",))
+                energies[seed] = float(hard.run_single(spec).steady_dissipated_energies().mean())
+            cache[reduced] = _relative_spread(energies)
+        return cache[reduced]
+
+    return spread
 
 
 #: Time-step factors of the jitter spread: the case's step and steps 1, 2 and 3 % shorter.
@@ -59,20 +71,18 @@ JITTER_FACTORS: tuple[float, ...] = (1.0, 0.99, 0.98, 0.97)
 
 @pytest.fixture(scope="session")
 def time_step_jitter_spread():
-    """A function (case) -> {"energies": {factor: E_d [J]}, "relative_spread": (max − min) / mean} over the case's
-    time step × :data:`JITTER_FACTORS`, one shared fill, cached per case. Without granules there is no placement
-    to vary by seed; a step a few per cent shorter changes the integration error by as little, so this spread is
-    what any small perturbation alone moves E_d by (a chaotic case) — the yardstick of the half-step change."""
-    cache: dict[str, dict[str, Any]] = {}
+    """A function (case, reduced=True) -> {"energies": {factor: E_d [J]}, "relative_spread": (max − min) / mean}
+    over the case's time step × :data:`JITTER_FACTORS`, one shared fill, cached per case and size. Without
+    granules there is no placement to vary by seed; a step a few per cent shorter changes the integration error
+    by as little, so this spread is what any small perturbation alone moves E_d by (a chaotic case) — the
+    yardstick of the half-step change."""
+    cache: dict[tuple[str, bool], dict[str, Any]] = {}
 
-    def spread(case) -> dict[str, Any]:
-        if case.name not in cache:
-            energies = hard.steady_energies_near_the_time_step(hard.case_spec(case), JITTER_FACTORS)
-            values = np.array(list(energies.values()))
-            cache[case.name] = {
-                "energies": energies,
-                "relative_spread": float((values.max() - values.min()) / values.mean()),
-            }
-        return cache[case.name]
+    def spread(case, reduced: bool = True) -> dict[str, Any]:
+        key = (case.name, reduced)
+        if key not in cache:
+            spec = hard.case_spec(case, reduced=reduced)
+            cache[key] = _relative_spread(hard.steady_energies_near_the_time_step(spec, JITTER_FACTORS))
+        return cache[key]
 
     return spread

@@ -175,7 +175,7 @@ def test_halving_the_time_step_keeps_the_dissipated_energy(case_runs, seed_sprea
     assert run.completed and twin.completed, (run.dataset.attrs["failure"], twin.dataset.attrs["failure"])
     energy = run.steady_dissipated_energies().mean()
     change = abs(twin.steady_dissipated_energies().mean() - energy) / abs(energy)
-    spread = seed_spread if _has_granules(case) else time_step_jitter_spread(case)
+    spread = seed_spread(reduced) if _has_granules(case) else time_step_jitter_spread(case, reduced)
     tolerance = max(ENERGY_TOLERANCE, spread["relative_spread"])
     assert math.isfinite(change)
     if change >= tolerance:
@@ -185,12 +185,12 @@ def test_halving_the_time_step_keeps_the_dissipated_energy(case_runs, seed_sprea
         )
 
 
-def test_time_step_jitter_tells_the_chaotic_empty_envelope_from_the_steady_one(time_step_jitter_spread):
+def test_time_step_jitter_tells_the_chaotic_empty_envelope_from_the_steady_one(time_step_jitter_spread, reduced):
     """The yardstick separates the two empty envelopes: time steps 1–3 % shorter move the inflated envelope's E_d
     by a few per cent (measured 3.2 %) and the collapsing one's by far more than the 2 % criterion (82 %)."""
     by_name = {case.name: case for case in HARD_CASES}
-    inflated = time_step_jitter_spread(by_name["no-granules"])["relative_spread"]
-    collapsed = time_step_jitter_spread(by_name["no-granules-collapsed"])["relative_spread"]
+    inflated = time_step_jitter_spread(by_name["no-granules"], reduced)["relative_spread"]
+    collapsed = time_step_jitter_spread(by_name["no-granules-collapsed"], reduced)["relative_spread"]
     assert inflated < 0.05, inflated
     assert collapsed > 0.2, collapsed
 
@@ -217,18 +217,18 @@ def test_time_step_case_runs_at_nine_tenths_of_the_limit(case_runs):
     assert twin.time_step / twin.time_step_limit == pytest.approx(0.45, rel=1e-9)
 
 
-def test_seed_spread_exceeds_the_two_percent_criterion(seed_spread):
-    """Why the time-step test compares with the seed spread: on the reduced reference scene the granule
-    placement alone moves E_d by more than 2 % (measured 19 %)."""
-    assert seed_spread["relative_spread"] > ENERGY_TOLERANCE, seed_spread
+def test_seed_spread_exceeds_the_two_percent_criterion(seed_spread, reduced):
+    """Why the time-step test compares with the seed spread: on the reference scene the granule placement alone
+    moves E_d by more than 2 % (measured 19 % on the reduced scene)."""
+    assert seed_spread(reduced)["relative_spread"] > ENERGY_TOLERANCE, seed_spread(reduced)
 
 
-def test_report(case_runs, seed_spread, time_step_jitter_spread, capsys):
-    """Print every reduced case's numbers (run with -s to see them)."""
+def test_report(case_runs, seed_spread, time_step_jitter_spread, reduced, capsys):
+    """Print every case's numbers at this size (run with -s to see them)."""
     with capsys.disabled():
-        print(f"\nseed spread of the reference case: {seed_spread}")
+        print(f"\nseed spread of the reference case ({'reduced' if reduced else 'full'}): {seed_spread(reduced)}")
         for case in HARD_CASES:
-            print(describe(case, *case_runs.get(case)))
+            print(describe(case, *case_runs.get(case, reduced)))
             if not _has_granules(case):
-                print(f"  time-step jitter spread: {time_step_jitter_spread(case)}")
-    assert len(seed_spread["energies"]) == 3
+                print(f"  time-step jitter spread: {time_step_jitter_spread(case, reduced)}")
+    assert len(seed_spread(reduced)["energies"]) == 3
