@@ -267,11 +267,16 @@ def test_fill_tube_contact_agrees_with_numba_and_partial_results_are_checkpointe
     assert len(partial_results) >= 3
     assert not any(partial.completed for partial in partial_results)
     # a timed checkpoint (every 20 s of wall time) may fall inside a stage: compare the stage-end sequence.
-    # On an idle machine the checkpoint flushed at the end of filling does not yet list the fill stage record.
+    # The backend reads a checkpoint when it reads the script's line: by then the script may have written a newer
+    # one (this scene's pressurise takes milliseconds), so the fill-end hand-over may already be a later state.
     finished = [partial.stages[-1].name for partial in partial_results if partial.stages]
     stage_ends = [name for k, name in enumerate(finished) if k == 0 or finished[k - 1] != name]
     assert stage_ends[-2:] == ["pressurise", "oscillate"]
     for partial in partial_results:
+        # histories and stage records of one hand-over come from the same checkpoint: the finished stages never
+        # cover more simulated time than the histories hold
+        finished_time = sum(record.simulated_time for record in partial.stages)
+        assert finished_time <= partial.time[-1] + 0.5 * yade.attrs["time_step"]
         samples = partial.time.shape[0]
         np.testing.assert_array_equal(partial.time, yade.time[:samples])
         np.testing.assert_array_equal(partial.series["kinetic_energy"], yade.series["kinetic_energy"][:samples])

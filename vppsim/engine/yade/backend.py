@@ -4,7 +4,7 @@ The backend writes the Scene's arrays (``scene.npz``) and the protocol and param
 temporary work directory, copies the Yade-side script (:mod:`vppsim.engine.yade.script_template`, a plain
 Python file run by Yade's interpreter, which cannot import vppsim) next to them, runs
 ``yade -n -x -j <threads> script.py`` as a subprocess, and reads the histories the script recorded
-(``histories.npz``, ``summary.json``) back into a :class:`~vppsim.engine.result.RunResult` of the run.nc schema.
+(``outputs.npz``: histories and a summary) back into a :class:`~vppsim.engine.result.RunResult` of the run.nc schema.
 
 What is reproduced, and how, is described in the script's docstring. Effects Yade cannot reproduce identically
 are refused with :class:`~vppsim.engine.backend.UnsupportedEffect` before anything runs:
@@ -74,7 +74,7 @@ LOG_TAIL_LINES = 40
 
 PROGRESS_PREFIX = "VPPSIM_PROGRESS "
 
-#: The line the script prints after writing ``partial_histories.npz`` and ``partial_summary.json``.
+#: The line the script prints after writing ``partial_outputs.npz``.
 CHECKPOINT_LINE = "VPPSIM_CHECKPOINT"
 
 
@@ -348,10 +348,10 @@ class YadeBackend:
     def _read_result(
         self, workdir: Path, prefix: str, protocol: Protocol, time_step: float, limit: float, start: float
     ) -> RunResult:
-        """The RunResult of ``<prefix>histories.npz`` and ``<prefix>summary.json`` in ``workdir``."""
-        with np.load(workdir / f"{prefix}histories.npz") as stored:
+        """The RunResult of ``<prefix>outputs.npz`` in ``workdir``."""
+        with np.load(workdir / f"{prefix}outputs.npz") as stored:
             histories = dict(stored)
-        summary = json.loads((workdir / f"{prefix}summary.json").read_text())
+        summary = json.loads(str(histories.pop("summary")))
         attrs = {
             "backend": self.name,
             "engine_version": __version__,

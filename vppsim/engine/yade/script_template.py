@@ -7,8 +7,8 @@ Yade). The work directory in ``$VPPSIM_YADE_WORKDIR`` holds the inputs written b
 * ``scene.npz``: the Scene's arrays (SI units, particle order of the Scene; Yade body id = Scene index);
 * ``run.json``: protocol, time step, link law, effects, mode (``run`` or ``bench``).
 
-and receives the outputs: ``histories.npz`` (time, stage codes, one array per history name) and
-``summary.json`` (attributes, stage records, completion), or ``bench.json`` in bench mode.
+and receives the outputs: ``outputs.npz`` (time, stage codes, one array per history name, and ``summary``: a
+JSON string of attributes, stage records, completion), or ``bench.json`` in bench mode.
 
 The physics reproduces vppsim's Numba engine on Yade's own engines:
 
@@ -37,8 +37,11 @@ InteractionLoop, ``after_interactions`` (pressure, membrane, fill tube, drive re
 spheres' velocity, NewtonIntegrator (leapfrog with Cundall local damping, gravity damped as well).
 
 Checkpoints: at every stage end, and at a sample when ``CHECKPOINT_INTERVAL`` s of wall time have passed
-since the last one, the script writes the histories so far (``partial_histories.npz``, ``partial_summary.json``,
-each by an atomic rename) and prints ``VPPSIM_CHECKPOINT``; the backend hands them to the store.
+since the last one, the script writes the histories so far and their summary as one file
+(``partial_outputs.npz``, by an atomic rename, so the backend never reads half a file or histories and a
+summary of two different checkpoints) and prints ``VPPSIM_CHECKPOINT``; the backend hands them to the store.
+The backend reads the file when it reads that line; if the script has written a newer checkpoint meanwhile it
+gets the newer one, which is as valid.
 """
 
 import json
@@ -729,14 +732,14 @@ class Recorder:
                 "lengthen loading.ramp_time, or raise the mass scaling."
             )
 
-    def write(self, path):
-        """The histories so far as ``path`` (.npz), written to a temporary name and renamed, so a reader never
-        sees half a file."""
+    def write(self, path, summary):
+        """The histories so far and ``summary`` (a dict, stored as a JSON string) as ``path`` (.npz), written to a
+        temporary name and renamed, so a reader never sees half a file."""
         arrays = {name: np.asarray(values, dtype=float) for name, values in self.rows.items()}
         temporary = path + ".tmp"
         with open(temporary, "wb") as handle:
             np.savez(handle, time=np.asarray(self.time, dtype=float), stage=np.asarray(self.stage, dtype=np.int8),
-                     **arrays)
+                     summary=np.asarray(json.dumps(summary)), **arrays)
         os.replace(temporary, path)
 
 
@@ -762,10 +765,9 @@ class StageRunner:
         self.last_checkpoint = self.start_wall
 
     def write_outputs(self, prefix, completed, failure):
-        """Histories and summary as ``<prefix>histories.npz`` and ``<prefix>summary.json`` in the work directory."""
-        self.recorder.write(os.path.join(self.workdir, prefix + "histories.npz"))
-        write_json(
-            os.path.join(self.workdir, prefix + "summary.json"),
+        """Histories and summary as ``<prefix>outputs.npz`` in the work directory."""
+        self.recorder.write(
+            os.path.join(self.workdir, prefix + "outputs.npz"),
             {
                 "completed": completed,
                 "failure": failure,
