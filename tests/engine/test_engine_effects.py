@@ -16,7 +16,11 @@ of 1e-300 vs 0 (then F_s is a subnormal, not zero). Those are different physics,
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -171,3 +175,31 @@ def test_scenes_differing_in_values_compile_once(scenes):
     scenes.simulation(second, 0.7 * time_step(scenes), local_damping=0.1).advance(200)
     assert build_advance(second.effects, False) is advance
     assert advance.signatures == signatures and len(signatures) == 1
+
+
+_CACHE_PROBE = """
+import json
+from vppsim.engine.numba.backend import StageRunner
+from vppsim.engine.numba.step import build_advance
+from vppsim.scene.build import build_protocol, build_scene
+from vppsim.spec.load import load_spec
+
+spec = load_spec("studies/quick.yaml", ("granules.count=20",))
+runner = StageRunner(build_scene(spec), build_protocol(spec), None, None, {})
+runner.sim.advance(1)
+stats = build_advance(runner.sim.effects, runner.sim.parallel).stats
+print(json.dumps({"hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}))
+"""
+
+
+def test_a_new_process_loads_the_time_loop_from_the_disk_cache():
+    """The compiled loop of an EffectSet is compiled once per machine, not once per process: a second process
+    finds it in Numba's cache (before, the loop closed over the kernels and was compiled anew, 2-4 s per
+    EffectSet and process)."""
+    root = Path(__file__).resolve().parents[2]
+    counts = [
+        json.loads(subprocess.run([sys.executable, "-c", _CACHE_PROBE], cwd=root, capture_output=True, text=True,
+                                  check=True).stdout.strip().splitlines()[-1])
+        for _ in range(2)
+    ]
+    assert counts[1] == {"hits": 1, "misses": 0}, counts

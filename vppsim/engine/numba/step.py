@@ -8,11 +8,12 @@ constants (Numba prunes their dead branches); all values are arguments, so a swe
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
+import types
 
-import numba
-
+from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.kernels.bodies import make_body_kernel
 from vppsim.engine.numba.kernels.contacts import make_pair_kernel
 from vppsim.engine.numba.kernels.links import make_link_kernel
@@ -37,25 +38,27 @@ def build_advance(effects: EffectSet, parallel: bool = True):
     LINKS = effects.foil_links
     PRESSURE = effects.pressure
     DRIVE = effects.drive
-    pair_forces = make_pair_kernel(effects.friction, effects.hertz_mindlin, parallel)
-    link_forces = make_link_kernel(effects.foil_bending, parallel)
-    pressure_forces = make_pressure_kernel(parallel)
-    advance_bodies = make_body_kernel(
-        contacts=effects.granular_contact,
-        links=effects.foil_links,
-        pressure=effects.pressure,
-        planes=effects.plane_walls,
-        cylinder=effects.cylinder_wall,
-        membrane=effects.fill_membrane,
-        friction=effects.friction,
-        gravity=effects.gravity,
-        damping=effects.local_damping,
-        drive=effects.drive,
-        parallel=parallel,
-    )
+    kernels = {
+        "pair_forces": make_pair_kernel(effects.friction, effects.hertz_mindlin, parallel),
+        "link_forces": make_link_kernel(effects.foil_bending, parallel),
+        "pressure_forces": make_pressure_kernel(parallel),
+        "advance_bodies": make_body_kernel(
+            contacts=effects.granular_contact,
+            links=effects.foil_links,
+            pressure=effects.pressure,
+            planes=effects.plane_walls,
+            cylinder=effects.cylinder_wall,
+            membrane=effects.fill_membrane,
+            friction=effects.friction,
+            gravity=effects.gravity,
+            damping=effects.local_damping,
+            drive=effects.drive,
+            parallel=parallel,
+        ),
+    }
 
-    # Not cached on disk: it closes over the kernels (which are), and linking them is quick.
-    @numba.njit
+    # pair_forces, link_forces, pressure_forces and advance_bodies below are the ``kernels``, given to the loop
+    # as its globals once it is defined (see the end of this function)
     def advance(bodies, materials, pairs, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
         dt = params.time_step
         half_skin_sq = 0.25 * params.skin * params.skin
@@ -98,4 +101,11 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                 return step + 1, REBUILD_NEIGHBOURS, max_overlap
         return max_steps, FINISHED, max_overlap
 
-    return advance
+    # The kernels reach the loop as globals of its own, not as closure cells: Numba keys a closure's cache entry
+    # on its pickled cells, and a pickled dispatcher differs from process to process, so a loop closing over
+    # the kernels was compiled anew in every process (2-4 s per EffectSet). Globals are frozen into the
+    # compiled code and stay out of the key; the flags in the cached name tell the variants apart.
+    advance = types.FunctionType(
+        advance.__code__, {**globals(), **kernels}, advance.__name__, advance.__defaults__, advance.__closure__
+    )
+    return compile_variant(advance, False, kernels_parallel=parallel, **dataclasses.asdict(effects))
