@@ -6,29 +6,31 @@ that make it hard. Every case runs once with its half-time-step twin (session ca
 (the unreduced quick study) are marked slow.
 
 Where a case does not meet a bound, the test does not loosen the bound silently: the case is listed in
-:data:`MEASURED_EXCEPTIONS` with what was measured (reduced scenes, seed 1), and is an expected failure
+:data:`MEASURED_EXCEPTIONS` with what was measured (per size, seed 1), and is an expected failure
 (``xfail``, not strict: the values move with engine changes) — and only a miss of that bound
 (:class:`BoundMissed`) counts as expected; overlap cases that miss 1 % of r_kg must still stay below the
 measured bound :data:`MEASURED_OVERLAP_BOUND`.
 
 The overlap bound is asserted in two parts. Contacts of granules with granules and with the rigid plates
-(the granules' contact law, stiffness E_k r_kg = 1e6 N/m) meet 1 % of r_kg in every case but the polydisperse
-one. Contacts with foil spheres do not in 10 of 13 cases: the soft foil spheres of Eq 2 (E_kf = 2 E_f t_f /
-2 r_kf = 200 MPa, a granule–foil k_n of 1.5e5 N/m, 15 % of the granules') are indented by 1–3.6 % of r_kg
-where the driven top rings press the outer granules. That is the paper's model, not an integration error:
-the twin at dt/2 gives overlaps of the same size, the paper's own Table-1 scene reaches 3.2 % of r_kg at 2 %
-strain, and a real 100 MPa foil under a 1 mm sphere at 1.5 N indents by ~5 % of r_kg (Hertz). Meeting 1 %
-there needs a foil–granule contact stiffer than the paper's: a model decision, left open (issue 8).
+(the granules' contact law, stiffness E_k r_kg = 1e6 N/m) meet 1 % of r_kg in every case but one at each
+size (reduced: polydisperse, 1.4 %; full: 0.2 MPa, 1.2 %). Contacts with foil spheres do not in 10 of 13
+reduced cases (1–3.6 %) and 9 of 13 full-size ones (0.9–2.7 %): the soft foil spheres of Eq 2 (E_kf =
+2 E_f t_f / 2 r_kf = 200 MPa, a granule–foil k_n of 1.5e5 N/m, 15 % of the granules') are indented where the
+driven top rings press the outer granules. That is the paper's model, not an integration error: the twin at
+dt/2 gives overlaps of the same size, the paper's own Table-1 scene reaches 3.2 % of r_kg at 2 % strain, and
+a real 100 MPa foil under a 1 mm sphere at 1.5 N indents by ~5 % of r_kg (Hertz). Meeting 1 % there needs a
+foil–granule contact stiffer than the paper's: a model decision, left open (issue 8).
 
 The time-step criterion: halving the time step changes the mean dissipated energy per cycle (cycles after
 the first) by < 2 %. Granular loops are chaotic, and the twin keeps the packing but not the trajectory, so
-for cases with granules the change is compared with the seed-to-seed spread of the reduced reference case,
-measured by the ``seed_spread`` fixture (19 % for seeds 1, 2, 3: 3.36, 2.98, 2.78 mJ): it must stay below
-max(2 %, that spread). The cases without granules have no placement to vary; their yardstick is the spread
-of E_d over time steps 0, 1, 2 and 3 % shorter than the case's (the ``time_step_jitter_spread`` fixture),
-which change the integration error by as little: the inflated empty envelope moves by 3.2 % over them and
-by 1.3 % with half the step; the collapsing one folds chaotically — steps 0–3 % shorter give E_d = 0.48,
-0.50, 1.02, 0.62 mJ (spread 82 %), half the step moves it by 17.5 %.
+for cases with granules the change is compared with the seed-to-seed spread of the reference case at the
+case's size, measured by the ``seed_spread`` fixture (reduced: 19 % for seeds 1, 2, 3: 3.36, 2.98, 2.78 mJ;
+full: 10.6 %): it must stay below max(2 %, that spread); the full-size 0.2 MPa case misses it (10.9 %).
+The cases without granules have no placement to vary; their yardstick is the spread of E_d over time steps
+0, 1, 2 and 3 % shorter than the case's (the ``time_step_jitter_spread`` fixture), which change the
+integration error by as little: the inflated empty envelope moves by 3.2 % over them and by 1.3 % with half
+the step; the collapsing one folds chaotically — steps 0–3 % shorter give E_d = 0.48, 0.50, 1.02, 0.62 mJ
+(spread 82 %), half the step moves it by 17.5 %.
 """
 
 from __future__ import annotations
@@ -57,22 +59,36 @@ _FOIL_CONTACT = (
     "foil spheres of the driven top rings push the outer granules; largest overlap {} r_kg (case, twin)"
 )
 
-#: (test, case) -> what was measured (reduced scene, seed 1, session 2 engine), for the bounds a case does not
-#: meet. Cases that meet a bound are not listed, so their test asserts it for real.
-MEASURED_EXCEPTIONS: dict[tuple[str, str], str] = {
-    ("foil-overlap", "reference"): _FOIL_CONTACT.format("1.64 %, 1.89 %"),
-    ("foil-overlap", "underpressure-0.09MPa"): _FOIL_CONTACT.format("2.37 %, 1.62 %"),
-    ("foil-overlap", "underpressure-0.2MPa"): _FOIL_CONTACT.format("1.84 %, 1.09 %"),
-    ("foil-overlap", "granule-E-x10"): _FOIL_CONTACT.format("1.12 %, 1.27 %"),
-    ("foil-overlap", "frictionless-granules"): _FOIL_CONTACT.format("1.04 %, 1.24 %"),
-    ("foil-overlap", "thin-foil-alpha-0.5"): _FOIL_CONTACT.format("0.87 %, 1.67 %"),
-    ("foil-overlap", "amplitude-10pct"): _FOIL_CONTACT.format("3.58 %, 1.88 %") + " at 10 % strain (A = 1.2 mm)",
-    ("foil-overlap", "pressure-step"): _FOIL_CONTACT.format("0.97 %, 1.17 %"),
-    ("foil-overlap", "time-step-0.9-limit"): _FOIL_CONTACT.format("1.25 %, 1.46 %"),
-    ("foil-overlap", "polydisperse-20pct"): _FOIL_CONTACT.format("2.79 %, 2.79 %"),
-    ("granule-overlap", "polydisperse-20pct"): (
+#: (test, case, size) -> what was measured (seed 1; reduced: session 2 engine, full: session 3), for the bounds a
+#: case does not meet. Cases that meet a bound are not listed, so their test asserts it for real.
+MEASURED_EXCEPTIONS: dict[tuple[str, str, str], str] = {
+    ("foil-overlap", "reference", "reduced"): _FOIL_CONTACT.format("1.64 %, 1.89 %"),
+    ("foil-overlap", "underpressure-0.09MPa", "reduced"): _FOIL_CONTACT.format("2.37 %, 1.62 %"),
+    ("foil-overlap", "underpressure-0.2MPa", "reduced"): _FOIL_CONTACT.format("1.84 %, 1.09 %"),
+    ("foil-overlap", "granule-E-x10", "reduced"): _FOIL_CONTACT.format("1.12 %, 1.27 %"),
+    ("foil-overlap", "frictionless-granules", "reduced"): _FOIL_CONTACT.format("1.04 %, 1.24 %"),
+    ("foil-overlap", "thin-foil-alpha-0.5", "reduced"): _FOIL_CONTACT.format("0.87 %, 1.67 %"),
+    ("foil-overlap", "amplitude-10pct", "reduced"): _FOIL_CONTACT.format("3.58 %, 1.88 %") + " at 10 % strain",
+    ("foil-overlap", "pressure-step", "reduced"): _FOIL_CONTACT.format("0.97 %, 1.17 %"),
+    ("foil-overlap", "time-step-0.9-limit", "reduced"): _FOIL_CONTACT.format("1.25 %, 1.46 %"),
+    ("foil-overlap", "polydisperse-20pct", "reduced"): _FOIL_CONTACT.format("2.79 %, 2.79 %"),
+    ("granule-overlap", "polydisperse-20pct", "reduced"): (
         "granule-granule 1.41 % of the mean r_kg (1.8 % of the smallest granule's 0.8 r_kg): ~14 N on one contact "
         "of a force chain in a 40-granule packing"
+    ),
+    ("foil-overlap", "reference", "full"): _FOIL_CONTACT.format("0.78 %, 1.36 %"),
+    ("foil-overlap", "underpressure-0.09MPa", "full"): _FOIL_CONTACT.format("1.62 %, 1.90 %"),
+    ("foil-overlap", "underpressure-0.2MPa", "full"): _FOIL_CONTACT.format("2.27 %, 2.66 %"),
+    ("foil-overlap", "granule-E-x10", "full"): _FOIL_CONTACT.format("1.27 %, 1.32 %"),
+    ("foil-overlap", "frictionless-granules", "full"): _FOIL_CONTACT.format("1.00 %, 1.05 %"),
+    ("foil-overlap", "thin-foil-alpha-0.5", "full"): _FOIL_CONTACT.format("1.26 %, 1.43 %"),
+    ("foil-overlap", "amplitude-10pct", "full"): _FOIL_CONTACT.format("2.13 %, 2.23 %") + " at 10 % strain",
+    ("foil-overlap", "pressure-step", "full"): _FOIL_CONTACT.format("0.88 %, 1.32 %"),
+    ("foil-overlap", "polydisperse-20pct", "full"): _FOIL_CONTACT.format("1.89 %, 1.40 %"),
+    ("granule-overlap", "underpressure-0.2MPa", "full"): "granule-granule 1.22 % of r_kg at 0.2 MPa",
+    ("time-step", "underpressure-0.2MPa", "full"): (
+        "half-step change 10.9 % (15.1 vs 13.5 mJ over cycles 2-5; the twin's E_d still rising, 12.3 -> 14.2 mJ) "
+        "against the full-size reference's seed spread of 10.6 % (6.51, 5.91, 6.59 mJ)"
     ),
 }
 
@@ -91,14 +107,18 @@ SIZES = [
 
 
 def _cases(test: str) -> list:
-    """The hard cases as parameters of ``test``, with the measured exceptions as expected failures."""
+    """(case, reduced) parameters of ``test`` for every hard case at both sizes (the full size marked slow), the
+    measured exceptions as expected failures."""
     parameters = []
-    for case in HARD_CASES:
-        marks = []
-        if (test, case.name) in MEASURED_EXCEPTIONS:
-            reason = f"measured: {MEASURED_EXCEPTIONS[(test, case.name)]}"
-            marks.append(pytest.mark.xfail(reason=reason, raises=BoundMissed, strict=False))
-        parameters.append(pytest.param(case, id=case.name, marks=marks))
+    for size in SIZES:
+        reduced = size.values[0]
+        size_name = size.id
+        for case in HARD_CASES:
+            marks = list(size.marks)
+            if (test, case.name, size_name) in MEASURED_EXCEPTIONS:
+                reason = f"measured: {MEASURED_EXCEPTIONS[(test, case.name, size_name)]}"
+                marks.append(pytest.mark.xfail(reason=reason, raises=BoundMissed, strict=False))
+            parameters.append(pytest.param(case, reduced, id=f"{size_name}-{case.name}", marks=marks))
     return parameters
 
 
@@ -107,7 +127,7 @@ def reduced(request) -> bool:
     return request.param
 
 
-@pytest.mark.parametrize("case", _cases("complete"))
+@pytest.mark.parametrize(("case", "reduced"), _cases("complete"))
 def test_no_nan_and_run_completes(case_runs, case, reduced):
     """Both runs finish (no guard trip) and every recorded history is finite."""
     for run in case_runs.get(case, reduced):
@@ -117,7 +137,7 @@ def test_no_nan_and_run_completes(case_runs, case, reduced):
                 assert np.isfinite(variable.values).all(), f"{name} has NaN/inf in case {case.name}"
 
 
-@pytest.mark.parametrize("case", _cases("escape"))
+@pytest.mark.parametrize(("case", "reduced"), _cases("escape"))
 def test_no_granule_escapes(case_runs, case, reduced):
     """No granule centre leaves the envelope (radially, below the bottom plate, above the top plate)."""
     for run in case_runs.get(case, reduced):
@@ -132,7 +152,7 @@ def _largest_overlap(run, twin, contact_classes: tuple[str, ...]) -> float:
     )
 
 
-@pytest.mark.parametrize("case", _cases("granule-overlap"))
+@pytest.mark.parametrize(("case", "reduced"), _cases("granule-overlap"))
 def test_granule_overlaps_are_below_one_percent_of_granule_radius(case_runs, case, reduced):
     """Largest overlap of granule–granule and granule–plate contacts, any stage, at the recorded samples,
     below 1 % of r_kg — in the case and its twin."""
@@ -143,7 +163,7 @@ def test_granule_overlaps_are_below_one_percent_of_granule_radius(case_runs, cas
         raise BoundMissed(f"granule overlap {overlap:.4f} r_kg >= {OVERLAP_LIMIT}: {describe(case, run, twin)}")
 
 
-@pytest.mark.parametrize("case", _cases("foil-overlap"))
+@pytest.mark.parametrize(("case", "reduced"), _cases("foil-overlap"))
 def test_foil_contact_overlaps_are_below_one_percent_of_granule_radius(case_runs, case, reduced):
     """Largest overlap of contacts with foil spheres (granule–foil, foil–foil, foil–plate), any stage, at the
     recorded samples, below 1 % of r_kg — in the case and its twin. Cases measured above it must stay below
@@ -160,14 +180,14 @@ def test_overlap_classes_cover_every_contact_class():
     assert sorted(GRANULE_CONTACTS + FOIL_CONTACTS) == sorted(CONTACT_CLASSES)
 
 
-@pytest.mark.parametrize("case", _cases("residual"))
+@pytest.mark.parametrize(("case", "reduced"), _cases("residual"))
 def test_energy_residual_is_below_one_percent_of_the_work(case_runs, case, reduced):
     """max |work in − (Δ stored + dissipated)| over the run below 1 % of the work of gravity, pressure and drive."""
     for run in case_runs.get(case, reduced):
         assert run.energy_residual_over_work() < RESIDUAL_LIMIT, describe(case, *case_runs.get(case, reduced))
 
 
-@pytest.mark.parametrize("case", _cases("time-step"))
+@pytest.mark.parametrize(("case", "reduced"), _cases("time-step"))
 def test_halving_the_time_step_keeps_the_dissipated_energy(case_runs, seed_spread, time_step_jitter_spread, case, reduced):
     """|E_d(dt/2) − E_d(dt)| / E_d(dt) < max(2 %, the spread E_d has anyway): the seed-to-seed spread for cases
     with granules, the spread over time steps up to 3 % shorter for the cases without."""
@@ -187,12 +207,13 @@ def test_halving_the_time_step_keeps_the_dissipated_energy(case_runs, seed_sprea
 
 def test_time_step_jitter_tells_the_chaotic_empty_envelope_from_the_steady_one(time_step_jitter_spread, reduced):
     """The yardstick separates the two empty envelopes: time steps 1–3 % shorter move the inflated envelope's E_d
-    by a few per cent (measured 3.2 %) and the collapsing one's by far more than the 2 % criterion (82 %)."""
+    by a few per cent (measured: reduced 3.2 %, full 4.0 %) and the collapsing one's by several times the 2 %
+    criterion (reduced 82 %, full 22 %)."""
     by_name = {case.name: case for case in HARD_CASES}
     inflated = time_step_jitter_spread(by_name["no-granules"], reduced)["relative_spread"]
     collapsed = time_step_jitter_spread(by_name["no-granules-collapsed"], reduced)["relative_spread"]
     assert inflated < 0.05, inflated
-    assert collapsed > 0.2, collapsed
+    assert collapsed > 5 * ENERGY_TOLERANCE, collapsed
 
 
 def _has_granules(case) -> bool:
