@@ -14,7 +14,7 @@ measured bound :data:`MEASURED_OVERLAP_BOUND`.
 The overlap bound is asserted in two parts. Contacts of granules with granules and with the rigid plates
 (the granules' contact law, stiffness E_k r_kg = 1e6 N/m) meet 1 % of r_kg in every case but one at each
 size (reduced: polydisperse, 1.4 %; full: 0.2 MPa, 1.2 %). Contacts with foil spheres do not in 10 of 13
-reduced cases (1–3.6 %) and 9 of 13 full-size ones (0.9–2.7 %): the soft foil spheres of Eq 2 (E_kf =
+reduced cases (1.1–3.6 %) and 9 of 13 full-size ones (1.0–2.7 %): the soft foil spheres of Eq 2 (E_kf =
 2 E_f t_f / 2 r_kf = 200 MPa, a granule–foil k_n of 1.5e5 N/m, 15 % of the granules') are indented where the
 driven top rings press the outer granules. That is the paper's model, not an integration error: the twin at
 dt/2 gives overlaps of the same size, the paper's own Table-1 scene reaches 3.2 % of r_kg at 2 % strain, and
