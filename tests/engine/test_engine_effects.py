@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 
 from vppsim.engine.numba import state as engine_state
+from vppsim.engine.numba.compile import ENGINE_SOURCE_DIGEST, compile_variant
 from vppsim.engine.numba.kernels.pressure import make_pressure_kernel
 from vppsim.engine.numba.step import build_advance
 from vppsim.scene.scene import CylinderWall
@@ -193,9 +194,9 @@ print(json.dumps({"hits": sum(stats.cache_hits.values()), "misses": sum(stats.ca
 
 
 def test_a_new_process_loads_the_time_loop_from_the_disk_cache():
-    """The compiled loop of an EffectSet is compiled once per machine, not once per process: a second process
-    finds it in Numba's cache (before, the loop closed over the kernels and was compiled anew, 2-4 s per
-    EffectSet and process)."""
+    """The compiled loop of an EffectSet is compiled once per machine and source digest, not once per process:
+    a second process finds it in Numba's cache (before, the loop closed over the kernels and was compiled anew,
+    2-4 s per EffectSet and process)."""
     root = Path(__file__).resolve().parents[2]
     counts = [
         json.loads(subprocess.run([sys.executable, "-c", _CACHE_PROBE], cwd=root, capture_output=True, text=True,
@@ -203,3 +204,15 @@ def test_a_new_process_loads_the_time_loop_from_the_disk_cache():
         for _ in range(2)
     ]
     assert counts[1] == {"hits": 1, "misses": 0}, counts
+
+
+def test_compiled_variants_are_named_by_their_flags_and_the_engine_sources(scenes):
+    """Each EffectSet's loop has its own cache name, and every name carries the digest of the engine sources
+    (Numba checks only the defining file, so an edit to a law elsewhere must change the name)."""
+    effects = small_box(scenes, seed=3).effects
+    other = dataclasses.replace(effects, gravity=not effects.gravity)
+    names = {build_advance(e, parallel).py_func.__qualname__ for e in (effects, other) for parallel in (False, True)}
+    assert len(names) == 4
+    assert all(name.endswith(ENGINE_SOURCE_DIGEST) for name in names), names
+    with pytest.raises(TypeError, match="bools"):
+        compile_variant(lambda: None, False, threads=2)

@@ -1,14 +1,16 @@
-"""Compile one variant of a kernel factory's closure, with its own on-disk cache entry.
+"""Compile one variant of a factory's closure (a kernel, or the time loop), with its own on-disk cache entry.
 
 Numba names a function's cache index after its qualified name, so all closures made by one factory would
 share one index; with several variants in use the cache then serves the code of one variant for another
 (seen here: a scene without damping ran the damped kernel's compiled code). Giving every variant a qualified
-name that spells out its flags keeps the entries apart, and each variant is compiled once per machine.
+name made from its flags keeps the entries apart, and each variant is compiled once per machine and version
+of the engine's sources.
 
 Numba checks only the timestamp of the file that defines a cached function, but the compiled code also holds
 the functions it calls (the laws, the kernels inside the time loop), which live in other files. The name
-therefore also carries a digest of the engine's sources: an edit to any of them gives every variant a new
-cache entry instead of stale code.
+therefore also carries a digest of every source file of this package: an edit to any of them (the recorder
+too) gives every variant a new cache entry instead of stale code. The old entries stay in ``__pycache__``
+until it is removed.
 """
 
 from __future__ import annotations
@@ -19,16 +21,30 @@ from pathlib import Path
 
 import numba
 
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _source_digest() -> str:
+    digest = hashlib.sha1()
+    for path in sorted(_PACKAGE.rglob("*.py")):
+        content = path.read_bytes()
+        digest.update(f"{path.relative_to(_PACKAGE)}\0{len(content)}\0".encode())
+        digest.update(content)
+    return digest.hexdigest()[:12]
+
+
 #: Digest of every source file of the compiled engine (this package), part of every variant's cache name.
-ENGINE_SOURCE_DIGEST = hashlib.sha1(
-    b"".join(path.read_bytes() for path in sorted(Path(__file__).resolve().parent.rglob("*.py")))
-).hexdigest()[:12]
+ENGINE_SOURCE_DIGEST = _source_digest()
 
 
 def compile_variant(function: Callable, parallel: bool, **flags: bool):
     """``numba.njit(cache=True, parallel=parallel)`` of ``function`` under a name unique to its flags and to
-    the engine's sources."""
-    tag = "".join(f"{name}{int(bool(value))}_" for name, value in sorted(flags.items()))
+    the engine's sources. The flags enter the name as a 12-character digest: spelled out, the time loop's
+    thirteen flags made cache file names of 220 bytes, near the 255 a file system allows."""
+    if not all(isinstance(value, bool) for value in flags.values()):
+        raise TypeError(f"compile_variant flags must be bools (they name the variant): {flags}")
+    spelled = "_".join(f"{name}{int(value)}" for name, value in sorted(flags.items()))
+    tag = hashlib.sha1(spelled.encode()).hexdigest()[:12]
     mode = "parallel" if parallel else "serial"
-    function.__qualname__ = f"{function.__name__}__{tag}{mode}_{ENGINE_SOURCE_DIGEST}"
+    function.__qualname__ = f"{function.__name__}__{tag}_{mode}_{ENGINE_SOURCE_DIGEST}"
     return numba.njit(cache=True, parallel=parallel)(function)
