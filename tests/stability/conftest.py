@@ -65,24 +65,26 @@ def seed_spread(case_runs):
     return spread
 
 
-#: Time-step factors of the jitter spread: the case's step and steps 1, 2 and 3 % shorter.
-JITTER_FACTORS: tuple[float, ...] = (1.0, 0.99, 0.98, 0.97)
+#: Time-step factors of the jitter spread besides the case's own step: steps 1, 2 and 3 % shorter.
+JITTER_FACTORS: tuple[float, ...] = (0.99, 0.98, 0.97)
 
 
 @pytest.fixture(scope="session")
-def time_step_jitter_spread():
+def time_step_jitter_spread(case_runs):
     """A function (case, reduced=True) -> {"energies": {factor: E_d [J]}, "relative_spread": (max − min) / mean}
-    over the case's time step × :data:`JITTER_FACTORS`, one shared fill, cached per case and size. Without
-    granules there is no placement to vary by seed; a step a few per cent shorter changes the integration error
-    by as little, so this spread is what any small perturbation alone moves E_d by (a chaotic case) — the
-    yardstick of the half-step change."""
+    over the case's time step (its cached run, factor 1) and the step × :data:`JITTER_FACTORS` (one shared fill),
+    cached per case and size. Without granules there is no placement to vary by seed; a step a few per cent
+    shorter changes the integration error by as little, so this spread is what any small perturbation alone
+    moves E_d by (a chaotic case) — the yardstick of the half-step change."""
     cache: dict[tuple[str, bool], dict[str, Any]] = {}
 
     def spread(case, reduced: bool = True) -> dict[str, Any]:
         key = (case.name, reduced)
         if key not in cache:
+            energies = {1.0: float(case_runs.get(case, reduced)[0].steady_dissipated_energies().mean())}
             spec = hard.case_spec(case, reduced=reduced)
-            cache[key] = _relative_spread(hard.steady_energies_near_the_time_step(spec, JITTER_FACTORS))
+            energies.update(hard.steady_energies_near_the_time_step(spec, JITTER_FACTORS))
+            cache[key] = _relative_spread(energies)
         return cache[key]
 
     return spread

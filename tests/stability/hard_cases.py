@@ -103,6 +103,7 @@ class OverlapRecorder(HistoryRecorder):
         self.largest_overlap: dict[tuple[str, str], float] = {}
 
     def _keep(self, stage: str, contact_class: str, overlaps: np.ndarray) -> None:
+        assert contact_class in CONTACT_CLASSES, contact_class
         if overlaps.size:
             key = (stage, contact_class)
             self.largest_overlap[key] = max(self.largest_overlap.get(key, 0.0), float(overlaps.max()))
@@ -148,7 +149,7 @@ class CaseRun:
         return max(self.largest_overlap.values(), default=0.0) / self.granule_radius
 
     def overlaps_by_class(self) -> dict[str, float]:
-        """{contact class: largest overlap / r_kg} over all stages."""
+        """{contact class (of :data:`CONTACT_CLASSES`): largest overlap / r_kg} over all stages."""
         result = {}
         for (stage, contact_class), value in self.largest_overlap.items():
             result[contact_class] = max(result.get(contact_class, 0.0), value / self.granule_radius)
@@ -192,9 +193,10 @@ class _ForkingRunner(StageRunner):
 
 def case_spec(case: HardCase, *, reduced: bool = True, extra: tuple[str, ...] = ()) -> StudySpec:
     """The validated spec of ``case`` (reduced for CI unless ``reduced`` is False), plus ``extra`` overrides."""
-    overrides = (REDUCED if reduced else ()) + case.overrides + extra
+    case_overrides = case.overrides
     if not reduced and case.name == "amplitude-10pct":
-        overrides = ("excitation.amplitude=0.002",)  # 10 % of the quick study's 20 mm
+        case_overrides = ("excitation.amplitude=0.002",)  # 10 % of the quick study's 20 mm
+    overrides = (REDUCED if reduced else ()) + case_overrides + extra
     spec = load_spec(QUICK_STUDY, overrides)
     if case.time_step_fraction is not None:
         critical = critical_time_step(build_scene(spec), spec.numerics)["critical"]

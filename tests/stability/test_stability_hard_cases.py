@@ -14,7 +14,7 @@ measured bound :data:`MEASURED_OVERLAP_BOUND`.
 The overlap bound is asserted in two parts. Contacts of granules with granules and with the rigid plates
 (the granules' contact law, stiffness E_k r_kg = 1e6 N/m) meet 1 % of r_kg in every case but one at each
 size (reduced: polydisperse, 1.4 %; full: 0.2 MPa, 1.2 %). Contacts with foil spheres do not in 10 of 13
-reduced cases (1.1–3.6 %) and 9 of 13 full-size ones (1.0–2.7 %): the soft foil spheres of Eq 2 (E_kf =
+reduced cases (1.2–3.6 %) and 9 of 13 full-size ones (1.0–2.7 %): the soft foil spheres of Eq 2 (E_kf =
 2 E_f t_f / 2 r_kf = 200 MPa, a granule–foil k_n of 1.5e5 N/m, 15 % of the granules') are indented where the
 driven top rings press the outer granules. That is the paper's model, not an integration error: the twin at
 dt/2 gives overlaps of the same size, the paper's own Table-1 scene reaches 3.2 % of r_kg at 2 % strain, and
@@ -29,8 +29,9 @@ full: 10.6 %): it must stay below max(2 %, that spread); the full-size 0.2 MPa c
 The cases without granules have no placement to vary; their yardstick is the spread of E_d over time steps
 0, 1, 2 and 3 % shorter than the case's (the ``time_step_jitter_spread`` fixture), which change the
 integration error by as little: the inflated empty envelope moves by 3.2 % over them and by 1.3 % with half
-the step; the collapsing one folds chaotically — steps 0–3 % shorter give E_d = 0.48, 0.50, 1.02, 0.62 mJ
-(spread 82 %), half the step moves it by 17.5 %.
+the step; the collapsing one folds chaotically — its step and steps 1, 2, 3 % shorter give E_d = 0.48, 0.50,
+1.02, 0.62 mJ (spread 82 %), half the step moves it by 17.5 %. So the test can fail for it only beyond that wide
+spread; for the inflated one the tolerance becomes 3.2 % (full size 4.0 %) instead of 2 %.
 """
 
 from __future__ import annotations
@@ -92,8 +93,8 @@ MEASURED_EXCEPTIONS: dict[tuple[str, str, str], str] = {
     ),
 }
 
-#: Largest overlap [r_kg] a case listed under "foil-overlap" may still reach: the measured worst (3.6 %, 10 %
-#: strain) with a margin, below the runtime guard (0.25 r_kf = 10 % r_kg on the reduced scene).
+#: Largest overlap [r_kg] a case listed under either overlap test may still reach: the measured worst (3.6 %, a
+#: foil contact at 10 % strain) with a margin, below the runtime guard (0.25 r_kf = 10 % r_kg on the reduced scene).
 MEASURED_OVERLAP_BOUND = 0.045
 
 #: Contact classes of the two overlap tests (hard_cases.CONTACT_CLASSES split by whether a foil sphere takes part).
@@ -122,6 +123,10 @@ def _cases(test: str) -> list:
     return parameters
 
 
+def _has_granules(case) -> bool:
+    return "granules.count=none" not in case.overrides
+
+
 @pytest.fixture(params=SIZES)
 def reduced(request) -> bool:
     return request.param
@@ -146,10 +151,13 @@ def test_no_granule_escapes(case_runs, case, reduced):
 
 def _largest_overlap(run, twin, contact_classes: tuple[str, ...]) -> float:
     """Largest overlap / r_kg of the case and its twin over ``contact_classes``, any stage."""
-    return max(
-        (value for case_run in (run, twin) for name, value in case_run.overlaps_by_class().items() if name in contact_classes),
-        default=0.0,
-    )
+    largest = 0.0
+    for case_run in (run, twin):
+        for name, value in case_run.overlaps_by_class().items():
+            assert name in GRANULE_CONTACTS + FOIL_CONTACTS, f"contact class {name!r} is in neither overlap test"
+            if name in contact_classes:
+                largest = max(largest, value)
+    return largest
 
 
 @pytest.mark.parametrize(("case", "reduced"), _cases("granule-overlap"))
@@ -188,7 +196,9 @@ def test_energy_residual_is_below_one_percent_of_the_work(case_runs, case, reduc
 
 
 @pytest.mark.parametrize(("case", "reduced"), _cases("time-step"))
-def test_halving_the_time_step_keeps_the_dissipated_energy(case_runs, seed_spread, time_step_jitter_spread, case, reduced):
+def test_halving_the_time_step_keeps_the_dissipated_energy(
+    case_runs, seed_spread, time_step_jitter_spread, case, reduced
+):
     """|E_d(dt/2) − E_d(dt)| / E_d(dt) < max(2 %, the spread E_d has anyway): the seed-to-seed spread for cases
     with granules, the spread over time steps up to 3 % shorter for the cases without."""
     run, twin = case_runs.get(case, reduced)
@@ -214,10 +224,6 @@ def test_time_step_jitter_tells_the_chaotic_empty_envelope_from_the_steady_one(t
     collapsed = time_step_jitter_spread(by_name["no-granules-collapsed"], reduced)["relative_spread"]
     assert inflated < 0.05, inflated
     assert collapsed > 5 * ENERGY_TOLERANCE, collapsed
-
-
-def _has_granules(case) -> bool:
-    return not case.name.startswith("no-granules")
 
 
 def test_single_layer_case_is_one_layer(case_runs):
@@ -252,4 +258,5 @@ def test_report(case_runs, seed_spread, time_step_jitter_spread, reduced, capsys
             print(describe(case, *case_runs.get(case, reduced)))
             if not _has_granules(case):
                 print(f"  time-step jitter spread: {time_step_jitter_spread(case, reduced)}")
-    assert len(seed_spread(reduced)["energies"]) == 3
+    energies = list(seed_spread(reduced)["energies"].values())
+    assert all(math.isfinite(energy) and energy > 0.0 for energy in energies), energies

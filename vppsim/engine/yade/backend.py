@@ -351,7 +351,7 @@ class YadeBackend:
         """The RunResult of ``<prefix>outputs.npz`` in ``workdir``."""
         with np.load(workdir / f"{prefix}outputs.npz") as stored:
             histories = dict(stored)
-        summary = json.loads(str(histories.pop("summary")))
+        summary = json.loads(histories.pop("summary").item())
         attrs = {
             "backend": self.name,
             "engine_version": __version__,

@@ -41,7 +41,7 @@ since the last one, the script writes the histories so far and their summary as 
 (``partial_outputs.npz``, by an atomic rename, so the backend never reads half a file or histories and a
 summary of two different checkpoints) and prints ``VPPSIM_CHECKPOINT``; the backend hands them to the store.
 The backend reads the file when it reads that line; if the script has written a newer checkpoint meanwhile it
-gets the newer one, which is as valid.
+gets the newer one, which is as valid (and may then hand the same one over twice).
 """
 
 import json
