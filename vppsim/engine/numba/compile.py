@@ -20,6 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numba
+import numpy as np
 
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -41,9 +42,9 @@ def compile_variant(function: Callable, parallel: bool, **flags: bool):
     """``numba.njit(cache=True, parallel=parallel)`` of ``function`` under a name unique to its flags and to
     the engine's sources. The flags enter the name as a 12-character digest: spelled out, the time loop's
     thirteen flags made cache file names of 220 bytes, near the 255 a file system allows."""
-    if not all(isinstance(value, bool) for value in flags.values()):
+    if not all(isinstance(value, (bool, np.bool_)) for value in flags.values()):
         raise TypeError(f"compile_variant flags must be bools (they name the variant): {flags}")
-    spelled = "_".join(f"{name}{int(value)}" for name, value in sorted(flags.items()))
+    spelled = "_".join(f"{name}{int(bool(value))}" for name, value in sorted(flags.items()))
     tag = hashlib.sha1(spelled.encode()).hexdigest()[:12]
     mode = "parallel" if parallel else "serial"
     function.__qualname__ = f"{function.__name__}__{tag}_{mode}_{ENGINE_SOURCE_DIGEST}"
