@@ -204,63 +204,55 @@ def case_spec(case: HardCase, *, reduced: bool = True, extra: tuple[str, ...] = 
     return spec
 
 
+def _filled(spec: StudySpec) -> _ForkingRunner:
+    """A runner of ``spec`` that has built the scene and run the fill."""
+    runner = _ForkingRunner(build_scene(spec), build_protocol(spec), None, None, {})
+    runner.start()
+    return runner
+
+
+def _finish(branch: _ForkingRunner, spec: StudySpec, granule_heights_after_fill: np.ndarray) -> CaseRun:
+    """Pressurise and drive ``branch`` (a filled runner of ``spec``) and pack its run."""
+    result = branch.finish()
+    return CaseRun(
+        dataset=_dataset(result, spec),
+        largest_overlap=dict(branch.recorder.largest_overlap),
+        granule_radius=spec.granules.radius,
+        time_step=branch.time_step,
+        time_step_limit=branch.time_step_limit,
+        granule_heights_after_fill=granule_heights_after_fill,
+    )
+
+
 def run_with_half_step_twin(spec: StudySpec) -> tuple[CaseRun, CaseRun]:
     """Run ``spec`` and its twin that halves the time step after the (shared) fill; returns (case, twin)."""
-    scene = build_scene(spec)
-    runner = _ForkingRunner(scene, build_protocol(spec), None, None, {})
-    runner.start()
+    runner = _filled(spec)
     granules = runner.sim.bodies.kind == ParticleKind.GRANULE
-    bottom = min(plane.point[2] for plane in scene.planes)
+    bottom = min(plane.point[2] for plane in runner.scene.planes)
     heights = runner.sim.bodies.position[granules, 2] - bottom
     twin = copy.deepcopy(runner)
     twin.scale_time_step(0.5)
-    runs = []
-    for branch in (runner, twin):
-        result = branch.finish()
-        runs.append(
-            CaseRun(
-                dataset=_dataset(result, spec),
-                largest_overlap=dict(branch.recorder.largest_overlap),
-                granule_radius=spec.granules.radius,
-                time_step=branch.time_step,
-                time_step_limit=branch.time_step_limit,
-                granule_heights_after_fill=heights.copy(),
-            )
-        )
-    return runs[0], runs[1]
+    return _finish(runner, spec, heights.copy()), _finish(twin, spec, heights.copy())
 
 
 def run_single(spec: StudySpec) -> CaseRun:
     """Run ``spec`` through all stages once, without a twin (for the seed-to-seed spread)."""
-    scene = build_scene(spec)
-    runner = _ForkingRunner(scene, build_protocol(spec), None, None, {})
-    runner.start()
-    result = runner.finish()
-    return CaseRun(
-        dataset=_dataset(result, spec),
-        largest_overlap=dict(runner.recorder.largest_overlap),
-        granule_radius=spec.granules.radius,
-        time_step=runner.time_step,
-        time_step_limit=runner.time_step_limit,
-        granule_heights_after_fill=np.empty(0),
-    )
+    return _finish(_filled(spec), spec, np.empty(0))
 
 
 def steady_energies_near_the_time_step(spec: StudySpec, factors: tuple[float, ...]) -> dict[float, float]:
     """Mean steady dissipated energy [J] of ``spec`` run with its time step × each of ``factors`` after one
     shared fill: {factor: E_d}. Factors a few per cent from 1 change the integration error by as little; what
     they move E_d by is the system's sensitivity to any small perturbation (chaos), not convergence."""
-    scene = build_scene(spec)
-    runner = _ForkingRunner(scene, build_protocol(spec), None, None, {})
-    runner.start()
+    runner = _filled(spec)
     energies = {}
     for factor in factors:
         branch = copy.deepcopy(runner)
         branch.scale_time_step(factor)
-        result = branch.finish()
-        if not result.completed:
-            raise RuntimeError(f"the run at {factor} x the time step stopped: {result.failure}")
-        energies[factor] = float(np.mean(_dataset(result, spec)["dissipated_energy"].values[TRANSIENT_CYCLES:]))
+        run = _finish(branch, spec, np.empty(0))
+        if not run.completed:
+            raise RuntimeError(f"the run at {factor} x the time step stopped: {run.dataset.attrs['failure']}")
+        energies[factor] = float(run.steady_dissipated_energies().mean())
     return energies
 
 

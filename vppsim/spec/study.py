@@ -189,7 +189,7 @@ class NumericsSpec(_Section):
         lt=1,
         description=(
             "Runtime guard: stop when an overlap exceeds this fraction of the smaller radius. The soft foil spheres "
-            "(E_kf) of the driven rings pressing the outer granules reach 8-11 % of r_kf in sound runs (Table 1 at "
+            "(E_kf) of the driven rings pressing the outer granules reach 12.6 % of r_kf in sound runs (Table 1 at "
             "0.06 MPa); a diverging run passes 25 % within a few steps."
         ),
     )
