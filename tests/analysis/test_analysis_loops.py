@@ -25,6 +25,8 @@ from vppsim.analysis.loops import (
     upward_zero_crossings,
 )
 
+from vppsim_tests_seeds import seed as suite_seed
+
 AMPLITUDE = 1e-3  # m
 FREQUENCY = 5.0  # Hz
 OMEGA = 2 * math.pi * FREQUENCY
@@ -126,7 +128,7 @@ def test_estimated_frequency_matches_the_given_one():
 
 def test_noise_of_one_percent_changes_dissipation_by_a_few_percent():
     time, displacement, force = viscous_ellipse(cycles=8)
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(suite_seed(7))
     noisy_displacement = displacement + rng.normal(0, 0.01 * AMPLITUDE, displacement.size)
     noisy_force = force + rng.normal(0, 0.01 * np.abs(force).max(), force.size)
     crossings = upward_zero_crossings(time, noisy_displacement)

@@ -14,6 +14,7 @@ import numpy as np
 from vppsim.engine.numba.simulation import Simulation
 from vppsim.scene.primitives import granular_scene, plane
 from vppsim.scene.scene import MaterialTable, Motion, Scene
+from vppsim_tests_seeds import seed as suite_seed
 
 RADIUS = 1.0e-3  # m
 YOUNG = 1.0e9  # Pa
@@ -69,7 +70,7 @@ def two_material_scene(
 
 def jittered_lattice(n: int, spacing: float, *, seed: int = 0, jitter: float = 0.1, columns: int = 8, z0: float = 0.0) -> np.ndarray:
     """(n, 3) centres on a cubic lattice of ``columns`` x ``columns`` per layer, each moved by ±jitter·spacing/2."""
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(suite_seed(seed))
     index = np.arange(n)
     grid = np.column_stack([index % columns, (index // columns) % columns, index // (columns * columns)]).astype(float)
     return grid * spacing + rng.uniform(-0.5, 0.5, size=(n, 3)) * jitter * spacing + np.array([0.0, 0.0, z0])
@@ -101,7 +102,7 @@ def granular_box(
         _side_plane((0.0, low, 0.0), (0.0, 1.0, 0.0), friction_angle, young_modulus),
         _side_plane((0.0, high, 0.0), (0.0, -1.0, 0.0), friction_angle, young_modulus),
     ]
-    rng = np.random.default_rng(seed + 1)
+    rng = np.random.default_rng(suite_seed(seed + 1))
     velocities = rng.normal(size=(n, 3)) * speed / math.sqrt(3.0)
     return granular_scene(
         positions,

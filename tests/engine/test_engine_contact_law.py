@@ -22,6 +22,8 @@ import math
 import numpy as np
 import pytest
 
+from vppsim_tests_seeds import seed as suite_seed
+
 TIME_STEP = 1.0e-7  # s
 RELATIVE = 1.0e-10
 
@@ -151,7 +153,7 @@ def test_loading_sliding_and_reversal_by_hand(scenes, naive, hertz_mindlin):
 def test_general_path_matches_naive_twin(scenes, naive):
     """Translation that turns the normal, spins with a twist component, in and out of the cap: twin to 1e-10."""
     driver = KinematicPair(scenes)
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(suite_seed(7))
     young = np.array(YOUNG)
     ratio = np.array(RATIO)
     tan_friction = np.tan(np.array(FRICTION))

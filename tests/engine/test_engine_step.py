@@ -16,12 +16,14 @@ import math
 import numpy as np
 import pytest
 
+from vppsim_tests_seeds import seed as suite_seed
+
 RELATIVE = 1e-10
 GRAVITY = 9.81
 
 
 def packed_cluster(scenes, n=27, seed=5):
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(suite_seed(seed))
     radius = scenes.RADIUS * rng.uniform(1.0, 1.04, size=n)
     side = round(n ** (1 / 3))
     index = np.arange(n)

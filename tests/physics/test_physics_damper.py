@@ -23,6 +23,7 @@ import xarray as xr
 from vppsim.engine.result import STAGE_CODES
 from vppsim.pipeline import run_study
 from vppsim.spec.load import load_spec
+from vppsim_tests_seeds import seed_override
 
 QUICK = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
 
@@ -41,8 +42,9 @@ pytestmark = pytest.mark.xdist_group("physics-damper")
 
 
 def run_quick(results_root: Path, underpressure: float, overrides=(), seed: int = 1) -> xr.Dataset:
-    """Run (or reuse) the quick study at ``underpressure`` [Pa] and return its run.nc, loaded."""
-    spec = load_spec(QUICK, [*overrides, f"loading.underpressure={underpressure!r}", f"numerics.seed={seed}"])
+    """Run (or reuse) the quick study at ``underpressure`` [Pa], granules placed with the suite's seed ``seed``,
+    and return its run.nc, loaded."""
+    spec = load_spec(QUICK, [*overrides, f"loading.underpressure={underpressure!r}", seed_override(seed)])
     outcome = run_study(spec, results_root=results_root)
     assert outcome.completed, outcome.failure
     with xr.open_dataset(outcome.directory / "run.nc") as dataset:

@@ -12,12 +12,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import xarray as xr
+
+from vppsim_tests_seeds import seed_override
+
 REPOSITORY = Path(__file__).resolve().parents[2]
 QUICK_STUDY = REPOSITORY / "studies" / "quick.yaml"
 VPPSIM = Path(sys.executable).with_name("vppsim")
 
 #: The quick study shrunk to ~10 s of CPU: 40 granules in a lower envelope, a short fill and hold, two drive cycles
-#: at 100 Hz, and three particle snapshots over the drive.
+#: at 100 Hz, and three particle snapshots over the drive; the granules placed with the suite's seed.
 TINY_OVERRIDES: tuple[str, ...] = (
     "excitation.cycles=2",
     "excitation.frequency=100",
@@ -27,6 +31,7 @@ TINY_OVERRIDES: tuple[str, ...] = (
     "loading.ramp_time=0.005",
     "loading.hold_max_time=0.01",
     "output.snapshot_frames=3",
+    seed_override(),
 )
 
 
@@ -50,3 +55,20 @@ def tiny_run(results_root: Path, *overrides: str, timeout: float = 600.0) -> Pat
     # The command prints "finished: DIR" or "reused finished run: DIR" on its first line.
     first_line = completed.stdout.splitlines()[0]
     return Path(first_line.split(": ", 1)[1].strip())
+
+
+#: Loop metrics compared with what run.nc stores, and their units (as in metrics.csv headings).
+STORED_METRIC_UNITS = {"dissipated_energy": "J", "peak_force": "N", "secant_stiffness": "N m-1"}
+
+
+def stored_steady_means(run: Path | str) -> dict[str, float]:
+    """{metric of :data:`STORED_METRIC_UNITS`: mean over the cycles run.nc flags steady} as the run.nc of ``run`` (a
+    run directory or its run.nc) stores them when the run finished — read with plain xarray, not through vppsim's
+    readers, so the commands and the report can be checked against it. Without a steady state, the documented
+    stand-in: the last ``minimum_steady_cycles``."""
+    path = Path(run)
+    with xr.open_dataset(path / "run.nc" if path.is_dir() else path) as stored:
+        steady = stored["steady"].values.astype(bool)
+        if not steady.any():
+            steady[-int(stored["steady"].attrs["minimum_steady_cycles"]):] = True
+        return {name: float(stored[name].values[steady].mean()) for name in STORED_METRIC_UNITS}

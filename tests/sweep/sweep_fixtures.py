@@ -1,5 +1,5 @@
 """Shared pieces of the sweep tests: the tiny study (:data:`~vppsim.sweep.tiny_study.TINY_OVERRIDES` of
-studies/quick.yaml) and its underpressure axis, and run directories in a chosen state made by the store's
+studies/quick.yaml, with the suite's seed) and its underpressure axis, and run directories in a chosen state made by the store's
 own RunWriter (as the pipeline makes them)."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 from vppsim import __version__
 from vppsim.spec.load import dump_spec, spec_hash
 from vppsim.store.runs import RunWriter
-from vppsim.sweep.tiny_study import TINY_OVERRIDES
+from vppsim.sweep import tiny_study
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 QUICK_STUDY = REPOSITORY / "studies" / "quick.yaml"
@@ -22,6 +22,7 @@ SWEEP_STUDY = REPOSITORY / "studies" / "sweep_underpressure.yaml"
 UNDERPRESSURE_AXIS = "loading.underpressure=20e3,40e3,60e3,80e3"
 
 _SYNTHETIC_MODULE = "vppsim_tests_synthetic"
+_SEEDS_MODULE = "vppsim_tests_seeds"
 
 #: Run in a child process: opens a run directory for the spec on stdin, then dies without finishing it.
 _DIE_WHILE_RUNNING = """
@@ -34,15 +35,24 @@ os._exit(0)
 """
 
 
-def synthetic_module():
-    """tests/store/synthetic.py (loaded by path, shared with the other test folders)."""
-    if _SYNTHETIC_MODULE not in sys.modules:
-        path = REPOSITORY / "tests" / "store" / "synthetic.py"
-        spec = importlib.util.spec_from_file_location(_SYNTHETIC_MODULE, path)
+def _test_module(name: str, relative_path: str):
+    """tests/<relative_path>, loaded by path once under ``name`` (shared with the other test folders; this module
+    is also imported by child processes, which run no conftest)."""
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, REPOSITORY / "tests" / relative_path)
         module = importlib.util.module_from_spec(spec)
-        sys.modules[_SYNTHETIC_MODULE] = module
+        sys.modules[name] = module
         spec.loader.exec_module(module)
-    return sys.modules[_SYNTHETIC_MODULE]
+    return sys.modules[name]
+
+
+def synthetic_module():
+    """tests/store/synthetic.py."""
+    return _test_module(_SYNTHETIC_MODULE, "store/synthetic.py")
+
+
+#: The tiny study with the suite's seed (tests/seeds.py).
+TINY_OVERRIDES: tuple[str, ...] = (*tiny_study.TINY_OVERRIDES, _test_module(_SEEDS_MODULE, "seeds.py").seed_override())
 
 
 def open_writer(results_root: Path | str, spec) -> RunWriter:
