@@ -1,25 +1,30 @@
-"""Hard cases of the stability suite and their runs: each case runs once, with its half-time-step twin.
+"""Hard cases of the stability suite and their runs: each case runs as an ensemble of members, each member with
+its half-time-step twin.
 
 A case is the quick study (studies/quick.yaml) shrunk for CI by :data:`REDUCED` plus the overrides that make
 it hard. It runs through the real engine stages (:class:`StageRunner` of the Numba backend) with two
 additions that only observe or branch, never change the physics:
 
-* :class:`OverlapRecorder` also keeps, per stage, the largest *absolute* overlap [m] of each contact class
-  (granule–granule, granule–foil, foil–foil, granule–wall, foil–wall) at every sample; run.nc's
-  ``max_overlap_ratio`` divides by the smaller radius of each contact (r_kf for foil contacts), which is not
-  the "1 % of r_kg" the suite asserts.
-* :func:`run_with_half_step_twin` fills once, then forks the runner: the case goes on with its time step,
-  the twin with half of it, through pressurise and drive. Pouring the granules with another step gives
-  another random packing (as another seed would); forking keeps the packing, so the twin's difference is
-  the integration error of the loop. The seed-to-seed spread is measured separately (the seed_spread
-  fixture), and for the cases without granules the spread over time steps within 3 % of the case's
-  (:func:`steady_energies_near_the_time_step`, the time_step_jitter_spread fixture).
+* :class:`OverlapRecorder` also keeps, per stage and contact class, the largest overlap relative to the
+  radius its bound is stated in: the smaller granule of the contact for granule–granule and granule–wall
+  contacts, the foil sphere for contacts with foil spheres (:data:`CONTACT_CLASSES`).
+* :func:`run_member` fills once, then forks the runner: the member goes on with its time step, the twin with
+  half of it, through pressurise and drive. Forking keeps the packing, so the pair differs by the integration
+  error of the loop and by the chaos that any perturbation of the trajectory sets off.
+
+A DEM loop of 40 granules is chaotic: a single pair says little about the step (seen: the same case moved by
+3 % on one machine and by 35 % on another). The half-step test therefore compares ensembles: the members of
+a case are independent granule placements (seeds; the suite's seeds, shifted by ``VPPSIM_TEST_SEED_OFFSET``),
+or, for an envelope without granules, time steps a few per cent apart (which change the integration error by
+as little). :func:`compare_half_step` judges the members' paired differences against their own standard error,
+measured in the same run, and against a stated relative bound.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -31,16 +36,18 @@ from vppsim.engine.numba.backend import StageRunner
 from vppsim.engine.numba.recorder import HistoryRecorder
 from vppsim.engine.result import RunResult
 from vppsim.scene.build import build_protocol, build_scene
-from vppsim.scene.scene import ParticleKind
+from vppsim.scene.scene import ParticleKind, Scene
 from vppsim.scene.timestep import critical_time_step
 from vppsim.spec.load import dump_spec, load_spec, spec_hash
 from vppsim.spec.study import StudySpec
 from vppsim.store.dataset import result_to_dataset
+from vppsim_tests_ensembles import student_t_quantile
+from vppsim_tests_seeds import seed_override
 
 QUICK_STUDY = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
 
 #: The quick study shrunk for CI: an 8 mm × 12 mm envelope (~290 foil spheres, ~38 granules), a short
-#: fill (under 4 g), ramp and hold, and 3 drive cycles at 40 Hz (the first is dropped as transient).
+#: fill (under 4 g), ramp and hold, and 6 drive cycles at 40 Hz (the first two are dropped as transient).
 REDUCED: tuple[str, ...] = (
     "geometry.envelope_radius=0.004",
     "geometry.envelope_height=0.012",
@@ -54,30 +61,61 @@ REDUCED: tuple[str, ...] = (
     "loading.hold_time=0.005",
     "loading.hold_max_time=0.01",
     "excitation.frequency=40",
-    "excitation.cycles=3",
+    "excitation.cycles=6",
 )
 
-CONTACT_CLASSES: tuple[str, ...] = ("granule-granule", "granule-foil", "foil-foil", "granule-wall", "foil-wall")
+#: One engine thread a run: `make test` runs two pytest workers on two cores, and two runs whose idle OpenMP
+#: threads spin on the other's core slow each other several-fold.
+ONE_THREAD = "numerics.threads=1"
+
+#: Contact classes and the radius each one's overlap is measured in: the smaller granule of the contact, or
+#: the foil sphere.
+CONTACT_CLASSES: dict[str, str] = {
+    "granule-granule": "granule",
+    "granule-wall": "granule",
+    "granule-foil": "foil",
+    "foil-foil": "foil",
+    "foil-wall": "foil",
+}
 
 #: Cycles dropped at the start of the drive before averaging the dissipated energy (the loop settles in).
-TRANSIENT_CYCLES = 1
+TRANSIENT_CYCLES = 2
+
+#: Members of an ensemble case without granules: its time step × these factors (no placement to vary).
+ENSEMBLE_STEP_FACTORS: tuple[float, ...] = (1.0, 0.99, 0.98, 0.97, 0.96, 0.95)
 
 
 @dataclasses.dataclass(frozen=True)
 class HardCase:
-    """A named hard case: ``overrides`` on top of the (reduced) quick study. ``time_step_fraction``, when
-    set, fixes numerics.time_step to that fraction of the scene's critical step."""
+    """A named hard case: ``overrides`` on top of the (reduced) quick study.
+
+    ``time_step_fraction``, when set, fixes numerics.time_step to that fraction of the scene's critical step.
+    ``members``:
+    the size of the case's ensemble (member k: the suite's seed k, or for an envelope without granules the
+    k-th of :data:`ENSEMBLE_STEP_FACTORS`); with 3 or more the half-step test judges the case. The bound tests
+    check every member where the ensemble is cheap, else the first; ``slow_ensemble`` marks an ensemble that
+    costs minutes (the half-step test of the case is then slow)."""
 
     name: str
     overrides: tuple[str, ...] = ()
     time_step_fraction: float | None = None
+    members: int = 1
+    slow_ensemble: bool = False
 
+    @property
+    def has_granules(self) -> bool:
+        return "granules.count=none" not in self.overrides
+
+
+#: Ensemble size of the cases with granules that the half-step test judges.
+ENSEMBLE = 8
 
 HARD_CASES: tuple[HardCase, ...] = (
-    HardCase("reference"),
+    HardCase("reference", members=ENSEMBLE),
     HardCase("underpressure-0.09MPa", ("loading.underpressure=0.09e6",)),
     HardCase("underpressure-0.2MPa", ("loading.underpressure=0.2e6",)),
-    HardCase("granule-E-x10", ("granules.young_modulus=1.0e10",)),
+    # Ten times stiffer granules set a 3x shorter step for the whole run: 40 s a member alone on the CI machine.
+    HardCase("granule-E-x10", ("granules.young_modulus=1.0e10",), members=ENSEMBLE, slow_ensemble=True),
     # t_f = 0.6 mm < 2 r_kf = 0.8 mm; Eq 6 softens compressed links by alpha = 0.5.
     HardCase("thin-foil-alpha-0.5", ("geometry.foil_thickness=0.0006", "foil.compression_factor=0.5")),
     HardCase("frictionless-granules", ("granules.friction_angle=0.0",)),
@@ -85,53 +123,74 @@ HARD_CASES: tuple[HardCase, ...] = (
     HardCase("amplitude-10pct", ("excitation.amplitude=0.0012",)),
     HardCase("pressure-step", ("loading.ramp_time=0.0",)),
     HardCase("polydisperse-20pct", ("granules.radius_spread=0.2",)),
-    HardCase("time-step-0.9-limit", (), time_step_fraction=0.9),
+    HardCase("time-step-0.9-limit", (), time_step_fraction=0.9, members=ENSEMBLE),
     # An empty envelope has nothing to lean on: under underpressure it collapses into folds (chaotic, see the
     # collapsed case); inflated by a small overpressure it is the empty envelope's steady, well-posed loop.
-    HardCase("no-granules", ("granules.count=none", "loading.underpressure=-0.01e6")),
+    HardCase(
+        "no-granules", ("granules.count=none", "loading.underpressure=-0.01e6"), members=len(ENSEMBLE_STEP_FACTORS)
+    ),
     HardCase("no-granules-collapsed", ("granules.count=none",)),
     # 7 granules of 2 mm in an envelope of ~7 mm inner diameter: one layer on the bottom plate.
     HardCase("single-layer", ("granules.count=7",)),
 )
 
+#: A step the half-step test must reject: 2.2 × the critical estimate, forced (the runtime guard lets it
+#: through: the estimate is conservative, so the run stays bounded; 2.5 × diverges), its twin at 1.1 ×. The
+#: loop is the numerics' (measured on four seeds: E_d −45, −46, −42, −34 % with half the step).
+TOO_COARSE = HardCase(
+    "time-step-2.2-limit", ("numerics.force_time_step=true",), time_step_fraction=2.2, members=ENSEMBLE
+)
+
+
+def ensemble_size(case: HardCase, reduced: bool) -> int:
+    """Members the half-step test judges ``case`` on at this size: its own at reduced size; at full size only
+    the reference's (a member costs minutes there), the other cases 1 (not judged)."""
+    return case.members if reduced or case.name == "reference" else 1
+
 
 class OverlapRecorder(HistoryRecorder):
-    """A HistoryRecorder that also keeps the largest absolute overlap [m] per (stage, contact class)."""
+    """A HistoryRecorder that also keeps, per (stage, contact class), the largest overlap over the radius the
+    class's bound is stated in (:data:`CONTACT_CLASSES`)."""
 
     def __init__(self, simulation, attrs: dict) -> None:
         super().__init__(simulation, attrs)
         self.largest_overlap: dict[tuple[str, str], float] = {}
 
-    def _keep(self, stage: str, contact_class: str, overlaps: np.ndarray) -> None:
-        assert contact_class in CONTACT_CLASSES, contact_class
-        if overlaps.size:
+    def _keep(self, stage: str, contact_class: str, ratios: np.ndarray) -> None:
+        if ratios.size:
             key = (stage, contact_class)
-            self.largest_overlap[key] = max(self.largest_overlap.get(key, 0.0), float(overlaps.max()))
+            self.largest_overlap[key] = max(self.largest_overlap.get(key, 0.0), float(ratios.max()))
 
     def sample(self, stage: str, underpressure: float) -> None:
         super().sample(stage, underpressure)
         sim = self.simulation
         granule = sim.bodies.kind == ParticleKind.GRANULE
+        radius = sim.bodies.radius
         if sim.effects.granular_contact and sim.pairs.other.size:
             owner, other, overlap = sim.pairs.owner, sim.pairs.other, sim.pairs.penetration
             touching = overlap > 0.0
-            granules_in_pair = granule[owner].astype(int) + granule[other].astype(int)
-            for contact_class, count in (("granule-granule", 2), ("granule-foil", 1), ("foil-foil", 0)):
-                self._keep(stage, contact_class, overlap[touching & (granules_in_pair == count)])
+            both = granule[owner] & granule[other]
+            self._keep(stage, "granule-granule",
+                       (overlap / np.minimum(radius[owner], radius[other]))[touching & both])
+            # One foil sphere at least: its radius (the foil's r_kf; a foil pair has two of them).
+            foil_radius = np.where(granule[owner], radius[other], radius[owner])
+            mixed = granule[owner] ^ granule[other]
+            self._keep(stage, "granule-foil", (overlap / foil_radius)[touching & mixed])
+            self._keep(stage, "foil-foil", (overlap / foil_radius)[touching & ~granule[owner] & ~granule[other]])
         walls = sim.walls
         active = np.concatenate([walls.active.astype(bool), [walls.cylinder[0] > 0.0]])
         wall_overlap = walls.penetration[:, active]
         if wall_overlap.size:
-            largest = wall_overlap.max(axis=1)
-            self._keep(stage, "granule-wall", largest[granule & (largest > 0.0)])
-            self._keep(stage, "foil-wall", largest[~granule & (largest > 0.0)])
+            ratio = wall_overlap.max(axis=1) / radius
+            self._keep(stage, "granule-wall", ratio[granule & (ratio > 0.0)])
+            self._keep(stage, "foil-wall", ratio[~granule & (ratio > 0.0)])
 
 
 @dataclasses.dataclass
 class CaseRun:
-    """One run of a case: its run dataset (histories + per-cycle metrics), the largest absolute overlaps
-    {(stage, contact class): m}, the granule radius r_kg [m] and the granule heights above the bottom plate
-    at the end of the fill [m]."""
+    """One run of a member: its run dataset (histories + per-cycle metrics), the largest overlaps
+    {(stage, contact class): overlap / radius}, the granule heights above the bottom plate at the end of the
+    fill [m] and the fill's impact bound on granule overlaps (:func:`fill_impact_overlap`)."""
 
     dataset: xr.Dataset
     largest_overlap: dict[tuple[str, str], float]
@@ -139,20 +198,18 @@ class CaseRun:
     time_step: float
     time_step_limit: float
     granule_heights_after_fill: np.ndarray
+    fill_impact_bound: float
 
     @property
     def completed(self) -> bool:
         return bool(int(self.dataset.attrs["completed"]))
 
-    def overlap_over_granule_radius(self) -> float:
-        """Largest overlap of any contact, any stage, divided by r_kg."""
-        return max(self.largest_overlap.values(), default=0.0) / self.granule_radius
-
-    def overlaps_by_class(self) -> dict[str, float]:
-        """{contact class (of :data:`CONTACT_CLASSES`): largest overlap / r_kg} over all stages."""
-        result = {}
+    def overlaps_by_class(self, stages: tuple[str, ...] | None = None) -> dict[str, float]:
+        """{contact class: largest overlap / its radius} over ``stages`` (default: all)."""
+        result: dict[str, float] = {}
         for (stage, contact_class), value in self.largest_overlap.items():
-            result[contact_class] = max(result.get(contact_class, 0.0), value / self.granule_radius)
+            if stages is None or stage in stages:
+                result[contact_class] = max(result.get(contact_class, 0.0), value)
         return result
 
     def energy_residual_over_work(self) -> float:
@@ -164,6 +221,23 @@ class CaseRun:
     def steady_dissipated_energies(self) -> np.ndarray:
         """Dissipated energy [J] of each drive cycle after the first :data:`TRANSIENT_CYCLES`."""
         return np.asarray(self.dataset["dissipated_energy"].values[TRANSIENT_CYCLES:], dtype=np.float64)
+
+    def steady_dissipated_energy(self) -> float:
+        """Mean dissipated energy per steady cycle [J]."""
+        return float(self.steady_dissipated_energies().mean())
+
+
+@dataclasses.dataclass
+class Member:
+    """One member of a case: the run with the case's step and its half-step twin, forked after one fill."""
+
+    label: str
+    run: CaseRun
+    twin: CaseRun
+
+    @property
+    def runs(self) -> tuple[CaseRun, CaseRun]:
+        return self.run, self.twin
 
 
 def _dataset(result: RunResult, spec: StudySpec) -> xr.Dataset:
@@ -191,12 +265,13 @@ class _ForkingRunner(StageRunner):
         return self.run_stages(("pressurise", "oscillate"))
 
 
-def case_spec(case: HardCase, *, reduced: bool = True, extra: tuple[str, ...] = ()) -> StudySpec:
-    """The validated spec of ``case`` (reduced for CI unless ``reduced`` is False), plus ``extra`` overrides."""
+def case_spec(case: HardCase, *, reduced: bool = True, seed: int = 1, extra: tuple[str, ...] = ()) -> StudySpec:
+    """The validated spec of ``case`` (reduced for CI unless ``reduced`` is False) with the suite's seed ``seed``,
+    plus ``extra`` overrides."""
     case_overrides = case.overrides
     if not reduced and case.name == "amplitude-10pct":
         case_overrides = ("excitation.amplitude=0.002",)  # 10 % of the quick study's 20 mm
-    overrides = (REDUCED if reduced else ()) + case_overrides + extra
+    overrides = (REDUCED if reduced else ()) + (ONE_THREAD, seed_override(seed)) + case_overrides + extra
     spec = load_spec(QUICK_STUDY, overrides)
     if case.time_step_fraction is not None:
         critical = critical_time_step(build_scene(spec), spec.numerics)["critical"]
@@ -204,14 +279,23 @@ def case_spec(case: HardCase, *, reduced: bool = True, extra: tuple[str, ...] = 
     return spec
 
 
-def _filled(spec: StudySpec) -> _ForkingRunner:
-    """A runner of ``spec`` that has built the scene and run the fill."""
-    runner = _ForkingRunner(build_scene(spec), build_protocol(spec), None, None, {})
-    runner.start()
-    return runner
+def fill_impact_overlap(scene: Scene, gravity: float) -> float:
+    """The deepest granule overlap, over the smaller granule's radius, that the pour can make without energy being
+    created: two granules meeting head-on, each at the speed v = √(2 g Δz) of a fall from the highest seeded
+    granule to the bottom plate, on an undamped linear contact. The smaller granule (radius r, mass m) against
+    any partner or wall: k_n ≥ E r and m_eff ≤ m, so the overlap u = 2 v √(m_eff / k_n) ≤ 2 v √(m / (E r)).
+    0 without granules."""
+    granule = scene.kind == ParticleKind.GRANULE
+    if not granule.any():
+        return 0.0
+    bottom = min(plane.point[2] for plane in scene.planes)
+    speed = math.sqrt(2.0 * gravity * float(scene.positions[granule, 2].max() - bottom))
+    young = scene.materials.young_modulus[scene.material[granule]]
+    radius, mass = scene.radii[granule], scene.masses[granule]
+    return float(np.max(2.0 * speed * np.sqrt(mass / (young * radius)) / radius))
 
 
-def _finish(branch: _ForkingRunner, spec: StudySpec, granule_heights_after_fill: np.ndarray) -> CaseRun:
+def _finish(branch: _ForkingRunner, spec: StudySpec, heights: np.ndarray, fill_impact_bound: float) -> CaseRun:
     """Pressurise and drive ``branch`` (a filled runner of ``spec``) and pack its run."""
     result = branch.finish()
     return CaseRun(
@@ -220,70 +304,131 @@ def _finish(branch: _ForkingRunner, spec: StudySpec, granule_heights_after_fill:
         granule_radius=spec.granules.radius,
         time_step=branch.time_step,
         time_step_limit=branch.time_step_limit,
-        granule_heights_after_fill=granule_heights_after_fill,
+        granule_heights_after_fill=heights,
+        fill_impact_bound=fill_impact_bound,
     )
 
 
-def run_with_half_step_twin(spec: StudySpec) -> tuple[CaseRun, CaseRun]:
-    """Run ``spec`` and its twin that halves the time step after the (shared) fill; returns (case, twin)."""
-    runner = _filled(spec)
+def run_member(spec: StudySpec, label: str, step_factor: float = 1.0) -> Member:
+    """Fill ``spec`` once, then run it with its time step × ``step_factor`` and its twin with half of that."""
+    runner = _ForkingRunner(build_scene(spec), build_protocol(spec), None, None, {})
+    impact = fill_impact_overlap(runner.scene, runner.protocol.gravity)
+    runner.start()
+    runner.scale_time_step(step_factor)
     granules = runner.sim.bodies.kind == ParticleKind.GRANULE
     bottom = min(plane.point[2] for plane in runner.scene.planes)
     heights = runner.sim.bodies.position[granules, 2] - bottom
     twin = copy.deepcopy(runner)
     twin.scale_time_step(0.5)
-    return _finish(runner, spec, heights.copy()), _finish(twin, spec, heights.copy())
+    return Member(label, _finish(runner, spec, heights.copy(), impact), _finish(twin, spec, heights.copy(), impact))
 
 
-def run_single(spec: StudySpec) -> CaseRun:
-    """Run ``spec`` through all stages once, without a twin (for the seed-to-seed spread)."""
-    return _finish(_filled(spec), spec, np.empty(0))
-
-
-def steady_energies_near_the_time_step(spec: StudySpec, factors: tuple[float, ...]) -> dict[float, float]:
-    """Mean steady dissipated energy [J] of ``spec`` run with its time step × each of ``factors`` after one
-    shared fill: {factor: E_d}. Factors a few per cent from 1 change the integration error by as little; what
-    they move E_d by is the system's sensitivity to any small perturbation (chaos), not convergence."""
-    runner = _filled(spec)
-    energies = {}
-    for factor in factors:
-        branch = copy.deepcopy(runner)
-        branch.scale_time_step(factor)
-        run = _finish(branch, spec, np.empty(0))
-        if not run.completed:
-            raise RuntimeError(f"the run at {factor} x the time step stopped: {run.dataset.attrs['failure']}")
-        energies[factor] = float(run.steady_dissipated_energies().mean())
-    return energies
+def run_member_of(case: HardCase, index: int, reduced: bool = True) -> Member:
+    """Member ``index`` of ``case`` (0-based): the suite's seed index + 1, or the index-th step factor."""
+    if case.has_granules:
+        seed = index + 1
+        return run_member(case_spec(case, reduced=reduced, seed=seed), f"seed {seed}")
+    factor = ENSEMBLE_STEP_FACTORS[index]
+    return run_member(case_spec(case, reduced=reduced), f"step x {factor}", factor)
 
 
 class CaseRuns:
-    """Session cache: each (case, size) runs once with its twin, whichever test asks first."""
+    """Session cache of members: each (case, size, member) runs once, whichever test asks first."""
 
     def __init__(self) -> None:
-        self._runs: dict[tuple[str, bool], tuple[CaseRun, CaseRun]] = {}
+        self._members: dict[tuple[str, bool, int], Member] = {}
 
-    def get(self, case: HardCase, reduced: bool = True) -> tuple[CaseRun, CaseRun]:
-        key = (case.name, reduced)
-        if key not in self._runs:
-            self._runs[key] = run_with_half_step_twin(case_spec(case, reduced=reduced))
-        return self._runs[key]
+    def members(self, case: HardCase, reduced: bool = True, count: int = 1) -> list[Member]:
+        """The first ``count`` members of ``case`` at this size."""
+        for index in range(count):
+            key = (case.name, reduced, index)
+            if key not in self._members:
+                self._members[key] = run_member_of(case, index, reduced)
+        return [self._members[(case.name, reduced, index)] for index in range(count)]
+
+    def ensemble(self, case: HardCase, reduced: bool = True) -> list[Member]:
+        """The members the half-step test judges (:func:`ensemble_size`)."""
+        return self.members(case, reduced, ensemble_size(case, reduced))
+
+    def checked(self, case: HardCase, reduced: bool = True) -> list[Member]:
+        """The members the bound tests check: the ensemble where it is cheap (reduced, not slow), else the first."""
+        cheap = reduced and not case.slow_ensemble
+        return self.members(case, reduced, ensemble_size(case, reduced) if cheap else 1)
 
 
-def describe(case: HardCase, run: CaseRun, twin: CaseRun) -> dict[str, Any]:
+#: Probability that the half-step test fails a case whose loop does not depend on the step (two-sided).
+FALSE_ALARM = 1e-3
+
+#: Halving the step must not change the mean E_d by more than this (relative), whatever the noise: the bound an
+#: ensemble of 8 noisy members can hold without false alarms (the stiff-granule case's paired differences spread
+#: by ~18 %, a standard error of ~6 %, so 25 % is 4 of them).
+HALF_STEP_BOUND = 0.25
+
+
+@dataclasses.dataclass(frozen=True)
+class HalfStepComparison:
+    """The paired comparison of a case's members with their half-step twins.
+
+    ``change``: mean over members of (E_d twin − E_d run), over the members' mean E_d; ``standard_error``: its
+    standard error from the spread of the paired differences; ``limit``: the t quantile of :data:`FALSE_ALARM`
+    × that standard error — a change beyond it is a step dependence, not chaos."""
+
+    energies: tuple[float, ...]
+    twin_energies: tuple[float, ...]
+    change: float
+    standard_error: float
+    limit: float
+
+    @property
+    def within_noise(self) -> bool:
+        return abs(self.change) <= self.limit
+
+    @property
+    def within_bound(self) -> bool:
+        return abs(self.change) <= HALF_STEP_BOUND
+
+    @property
+    def passes(self) -> bool:
+        return self.within_noise and self.within_bound
+
+
+def compare_half_step(members: list[Member]) -> HalfStepComparison:
+    """Paired comparison of the steady E_d of each member's run and twin (at least 3 members)."""
+    energies = np.array([member.run.steady_dissipated_energy() for member in members])
+    twins = np.array([member.twin.steady_dissipated_energy() for member in members])
+    n = energies.size
+    if n < 3:
+        raise ValueError(f"an ensemble needs at least 3 members, got {n}")
+    mean = energies.mean()
+    differences = (twins - energies) / abs(mean)
+    standard_error = float(differences.std(ddof=1) / math.sqrt(n))
+    limit = student_t_quantile(1.0 - FALSE_ALARM / 2, n - 1) * standard_error
+    return HalfStepComparison(
+        tuple(energies.tolist()), tuple(twins.tolist()), float(differences.mean()), standard_error, float(limit)
+    )
+
+
+def describe(case: HardCase, members: list[Member]) -> dict[str, Any]:
     """The numbers of a case, for messages and the report."""
     def energies(case_run: CaseRun) -> list[float]:
         if "dissipated_energy" not in case_run.dataset:
             return []  # stopped before a full cycle
         return [round(float(value), 7) for value in case_run.steady_dissipated_energies()]
 
+    first = members[0].run
+    overlaps: dict[str, float] = {}
+    for member in members:
+        for run in member.runs:
+            for name, value in run.overlaps_by_class().items():
+                overlaps[name] = max(overlaps.get(name, 0.0), round(value, 5))
     return {
         "case": case.name,
-        "completed": (run.completed, twin.completed),
-        "time_step / limit": run.time_step / run.time_step_limit,
-        "overlap / r_kg by class": {k: round(v, 5) for k, v in run.overlaps_by_class().items()},
-        "twin overlap / r_kg": round(twin.overlap_over_granule_radius(), 5),
-        "residual / work": (run.energy_residual_over_work(), twin.energy_residual_over_work()),
-        "E_d per cycle [J]": (energies(run), energies(twin)),
-        "failure": (run.dataset.attrs["failure"][:90], twin.dataset.attrs["failure"][:90]),
-        "escaped": int(np.nanmax(run.dataset["escaped_granules"].values)),
+        "members": len(members),
+        "completed": [run.completed for member in members for run in member.runs].count(True),
+        "time_step / limit": first.time_step / first.time_step_limit,
+        "largest overlap / radius by class": overlaps,
+        "largest residual / work": max(run.energy_residual_over_work() for member in members for run in member.runs),
+        "E_d per cycle [J] (first member, twin)": (energies(first), energies(members[0].twin)),
+        "failures": sorted({run.dataset.attrs["failure"][:90] for member in members for run in member.runs} - {""}),
+        "escaped": max(int(np.nanmax(run.dataset["escaped_granules"].values)) for m in members for run in m.runs),
     }

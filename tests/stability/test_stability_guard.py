@@ -2,7 +2,9 @@
 
 A time step of 3x the critical step (numerics.time_step with numerics.force_time_step=true) must end in a
 clean message (no traceback), exit code 3, and the partial run kept: run.nc readable with ``completed`` = 0
-and the failure named. Without force_time_step the same step is refused before the run (exit code 2).
+and the failure named. Which of the guards (overlap, energy created, non-finite state) sees the divergence
+first depends on the trajectory, so any of them counts. Without force_time_step the same step is refused
+before the run (exit code 2).
 """
 
 from __future__ import annotations
@@ -17,9 +19,10 @@ import xarray as xr
 from vppsim.scene.build import build_scene
 from vppsim.scene.timestep import critical_time_step
 from vppsim.spec.load import load_spec
+from vppsim_tests_seeds import seed_override
 from vppsim_tests_stability_hard_cases import QUICK_STUDY, REDUCED
 
-pytestmark = pytest.mark.xdist_group("stability")
+pytestmark = pytest.mark.xdist_group("stability-guard")
 
 RUN_FAILED_EXIT_CODE = 3
 USER_ERROR_EXIT_CODE = 2
@@ -28,8 +31,11 @@ UNSTABLE_FACTOR = 3.0
 #: Scenes the guard is tried on: the foil alone (diverges while pressurising) and with granules (while filling).
 SCENES = {
     "foil-only": REDUCED + ("granules.count=none",),
-    "with-granules": REDUCED,
+    "with-granules": REDUCED + (seed_override(),),
 }
+
+#: The guards' messages: each names what it saw.
+GUARD_MESSAGES = ("exceeded the guard", "energy is being created", "non-finite positions or velocities")
 
 
 def _vppsim(*arguments: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -52,7 +58,9 @@ def test_forced_unstable_time_step_stops_cleanly_and_keeps_the_partial_run(tmp_p
     assert finished.returncode == RUN_FAILED_EXIT_CODE, finished.stderr
     assert "Traceback" not in finished.stderr
     guard = load_spec(QUICK_STUDY).numerics.max_overlap_ratio
-    assert "error: overlap" in finished.stderr and f"exceeded the guard {guard:.3g}" in finished.stderr
+    assert any(message in finished.stderr for message in GUARD_MESSAGES), finished.stderr
+    if "exceeded the guard" in finished.stderr:
+        assert f"exceeded the guard {guard:.3g}" in finished.stderr  # the spec's guard, not another
     assert "time_step_safety" in finished.stderr  # the fix is named
     assert "The partial result is kept in run.nc (completed = 0)." in finished.stderr
     assert finished.stdout.startswith("FAILED: ")
@@ -60,7 +68,7 @@ def test_forced_unstable_time_step_stops_cleanly_and_keeps_the_partial_run(tmp_p
     directory = Path(finished.stdout.split("FAILED: ", 1)[1].strip())
     with xr.open_dataset(directory / "run.nc") as partial:
         assert int(partial.attrs["completed"]) == 0
-        assert "exceeded the guard" in partial.attrs["failure"]
+        assert any(message in partial.attrs["failure"] for message in GUARD_MESSAGES)
         assert partial.attrs["time_step"] == pytest.approx(UNSTABLE_FACTOR * partial.attrs["time_step_limit"])
         assert partial.sizes["time"] >= 2  # the samples up to the failure are kept
         assert float(partial["time"].values[-1]) > 0.0
