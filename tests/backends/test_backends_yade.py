@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 import pytest
@@ -292,11 +293,14 @@ def test_a_missing_yade_names_the_install_command():
 def test_benchmark_reports_the_numba_bench_keys_and_a_rate(yade_backend):
     from vppsim.engine.yade.bench import benchmark_yade
 
+    start = time.perf_counter()
     entry = benchmark_yade("column", 1, 20, granules=300)
+    elapsed = time.perf_counter() - start
     assert set(entry) == {
         "scene", "backend", "threads", "particles", "steps", "wall_time", "particle_steps_per_second", "note"
     }
     assert entry["backend"] == "yade" and entry["particles"] == 300 and entry["threads"] == 1
-    assert entry["particle_steps_per_second"] == pytest.approx(300 * 20 / entry["wall_time"])
+    # The timed window fits inside the call, measured around it here (Yade's start-up is outside the window).
+    assert 0.0 < 300 * 20 / entry["particle_steps_per_second"] < elapsed
     with pytest.raises(ValueError, match="column"):
         benchmark_yade("table1", 1, 20)

@@ -1,7 +1,7 @@
 """The 'yade' and 'numba' backends on the quick damper study (issue 6): steady-cycle dissipated energy and peak
 force at p = 0 and p = 0.06 MPa, through the whole pipeline (fill through the fill tube, pressurise, drive).
 
-Why 10 %, and not the 1 % of the single-contact, fill-tube and foil-inflation tests: the granules are poured
+Why an ensemble, and not the 1 % of the single-contact, fill-tube and foil-inflation tests: the granules are poured
 in, and a granular pour is chaotic. The two backends sum the same forces in a different order, so their rounding
 differs in the last bit from the first collision on; the difference grows exponentially through the fill, and
 afterwards the backends hold two different packings of the same granules, as two placement seeds of one backend
@@ -16,13 +16,16 @@ peak force             0.22 % [0.57 %]     0.26 % [0.71 %]
 friction dissipation   17 % [43 %]         5.8 % [13 %]
 =====================  ==================  ==================
 
-Two packings then differ by sqrt(2) x that: about 9 % (1 sigma) in the dissipated energy. So 10 % is the
-tightest tolerance the chaos allows for the loop's energy, and no more than 1-1.6 sigma of it: the comparison
-runs on seed 1, where both backends are deterministic, so the test is reproducible, but a change that reorders
-a sum may move the Yade/Numba difference by that much (seeds 1 and 2 measured -8.0 % and +4.1 % at 0.06 MPa,
--6.2 % and +0.7 % at p = 0). The peak force, 40 times less chaotic, agrees to 1.2 % (0.06 MPa) and 0.6 % (p = 0);
-the granules' friction per cycle only to the factor FRICTION_TOLERANCE guards. The deterministic parts of the
-model (contact law, walls, fill tube, foil) agree to 1 % or better in test_backends_yade.py.
+Two packings then differ by sqrt(2) x that: about 9 % (1 sigma) in the dissipated energy, so one Numba run
+against one Yade run decides by chance (a fixed 10 % is 1-1.6 sigma of it, and the spread itself moves with
+the machine). The reduced comparison therefore treats Yade's packing as one more member of Numba's ensemble:
+Numba runs the scene with seeds 1-8 (the suite's seeds), Yade with seed 1, and each of Yade's steady values
+must fall inside the prediction interval of one more draw from Numba's ensemble at a false-alarm probability
+of 1e-3 (t quantile x standard deviation x sqrt(1 + 1/n), measured in the same run). The peak force, about 40
+times less chaotic, is held to a far narrower interval than the energy, so a backend whose foil or contact
+stiffness differs by a per cent is caught; the interval's width is bounded too, so that a degenerate
+ensemble cannot pass anything. The deterministic parts of the model (contact law, walls, fill tube, foil)
+agree to 1 % or better in test_backends_yade.py.
 
 What the quick study measures: its foil carries most of the drive force (the foil-only envelope of the reduced
 scene gives 43.7 N of the 46.5 N peak force at p = 0.06 MPa, and 1.7 mJ per steady cycle against 1.6 mJ with
@@ -42,15 +45,23 @@ from vppsim.analysis.loops import cycle_metrics, steady_cycle_mask
 from vppsim.pipeline import run_study
 from vppsim.spec.load import load_spec
 from vppsim.store.runs import RUN_FILE
+from vppsim_tests_ensembles import prediction_half_width
+from vppsim_tests_seeds import seed_override
 
 QUICK_STUDY = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
 
-#: Relative tolerance of the backend comparison (module docstring: about 1 sigma of two packings' difference).
+#: Relative tolerance of the full-size comparison (slow; Yade's seed 1 against the mean of Numba's seeds 1-3).
 TOLERANCE = 0.10
 
-#: Relative tolerance of the granules' friction dissipation per cycle: 3 sigma of two packings' difference at
-#: p = 0.06 MPa would be 70 %; 50 % still catches a friction law off by a factor (missing at a wall, doubled).
-FRICTION_TOLERANCE = 0.5
+#: Probability that the reduced comparison fails two backends that integrate the same model (two-sided).
+FALSE_ALARM = 1e-3
+
+#: Numba's ensemble in the reduced comparison: the suite's seeds 1-8.
+ENSEMBLE_SEEDS = tuple(range(1, 9))
+
+#: Largest prediction half-width (relative to the ensemble mean) the reduced comparison accepts as a test: the
+#: energy's and the friction's spread between packings is wide (module docstring), the peak force's narrow.
+WIDEST_INTERVAL = {"dissipated_energy": 0.5, "peak_force": 0.03, "friction_dissipation": 1.0}
 
 #: Underpressures compared [Pa]: none, and the paper's 0.06 MPa.
 UNDERPRESSURES = (0.0, 0.06e6)
@@ -110,28 +121,26 @@ def relative_difference(reference: float, other: float) -> float:
     return abs(other - reference) / abs(reference)
 
 
-def compare_backends(overrides, results_root: Path) -> tuple[dict[str, float], dict[str, float]]:
-    """(numba, yade) steady-cycle values of the quick study with ``overrides``, printed for the record."""
-    numba = run_backend(overrides, "numba", results_root / "numba")
-    yade = run_backend(overrides, "yade", results_root / "yade")
-    print(f"\n{' '.join(overrides)}")
-    for name in numba:
-        print(f"  {name}: numba {numba[name]:.6g}, yade {yade[name]:.6g}, "
-              f"difference {100 * relative_difference(numba[name], yade[name]):.2f} %")
-    return numba, yade
-
-
 @pytest.mark.yade
 @pytest.mark.parametrize("underpressure", UNDERPRESSURES)
 def test_reduced_quick_study_loops_agree_between_backends(yade_backend, tmp_path, underpressure):
-    numba, yade = compare_backends([*REDUCED_SCENE, f"loading.underpressure={underpressure}"], tmp_path)
+    """Yade's steady E_d, peak force and friction per cycle inside the prediction interval of Numba's ensemble."""
+    overrides = [*REDUCED_SCENE, f"loading.underpressure={underpressure}"]
+    ensemble = [
+        run_backend([*overrides, seed_override(seed)], "numba", tmp_path / f"numba-{seed}") for seed in ENSEMBLE_SEEDS
+    ]
+    yade = run_backend([*overrides, seed_override(1)], "yade", tmp_path / "yade")
 
     # a loop of the size the scene gives (foil-dominated, module docstring), with slip in the granules
-    assert 40.0 < numba["peak_force"] < 50.0
-    assert numba["friction_dissipation"] > 0.0
-    assert relative_difference(numba["dissipated_energy"], yade["dissipated_energy"]) < TOLERANCE
-    assert relative_difference(numba["peak_force"], yade["peak_force"]) < TOLERANCE
-    assert relative_difference(numba["friction_dissipation"], yade["friction_dissipation"]) < FRICTION_TOLERANCE
+    assert all(40.0 < member["peak_force"] < 50.0 for member in ensemble)
+    assert all(member["friction_dissipation"] > 0.0 for member in ensemble)
+    for name, widest in WIDEST_INTERVAL.items():
+        samples = np.array([member[name] for member in ensemble])
+        mean = float(samples.mean())
+        half_width = prediction_half_width(samples, FALSE_ALARM)
+        print(f"  {name}: numba {samples.tolist()} (mean {mean:.6g}, interval ±{half_width:.3g}), yade {yade[name]:.6g}")
+        assert half_width < widest * abs(mean), (name, samples)
+        assert abs(yade[name] - mean) <= half_width, (name, yade[name], samples)
 
 
 @pytest.mark.slow
@@ -150,31 +159,13 @@ def test_quick_study_loops_agree_between_backends(yade_backend, tmp_path, underp
     """
     overrides = [f"loading.underpressure={underpressure}"]
     seeds = [
-        run_backend([*overrides, f"numerics.seed={seed}"], "numba", tmp_path / f"numba-{seed}") for seed in (1, 2, 3)
+        run_backend([*overrides, seed_override(seed)], "numba", tmp_path / f"numba-{seed}") for seed in (1, 2, 3)
     ]
     numba = {name: float(np.mean([values[name] for values in seeds])) for name in seeds[0]}
-    yade = run_backend(overrides, "yade", tmp_path / "yade")
+    yade = run_backend([*overrides, seed_override(1)], "yade", tmp_path / "yade")
     for name in numba:
         print(f"  {name}: numba seeds {[values[name] for values in seeds]}, mean {numba[name]:.6g}; yade "
               f"{yade[name]:.6g}, difference {100 * relative_difference(numba[name], yade[name]):.2f} %")
 
     assert relative_difference(numba["dissipated_energy"], yade["dissipated_energy"]) < TOLERANCE
     assert relative_difference(numba["peak_force"], yade["peak_force"]) < TOLERANCE
-
-
-def test_seed_to_seed_spread_of_one_backend_is_what_the_tolerance_allows_for(tmp_path):
-    """Numba, reduced scene, p = 0.06 MPa, seeds 1-3 (module docstring): the dissipated energy really spreads
-    between packings (more than 1 %), by less than TOLERANCE / sqrt(2), so that two packings differ by less than
-    the tolerance at one sigma; the peak force spreads by less than 1 %. Measured: 4.0 % and 0.16 %."""
-    values = [
-        run_backend([*REDUCED_SCENE, "loading.underpressure=60000", f"numerics.seed={seed}"], "numba",
-                    tmp_path / f"seed-{seed}")
-        for seed in (1, 2, 3)
-    ]
-    spread = {}
-    for name in ("dissipated_energy", "peak_force"):
-        samples = np.array([value[name] for value in values])
-        spread[name] = float(np.std(samples, ddof=1) / np.mean(samples))
-        print(f"{name}: {samples.tolist()}, relative standard deviation {100 * spread[name]:.2f} %")
-    assert 0.01 < spread["dissipated_energy"] < TOLERANCE / np.sqrt(2.0)
-    assert spread["peak_force"] < 0.01
