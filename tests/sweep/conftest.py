@@ -1,11 +1,28 @@
-"""Fixtures of the sweep tests (the shared constants and helpers are in sweep_fixtures.py)."""
+"""Fixtures of the sweep tests (the shared constants and helpers are in sweep_fixtures.py).
+
+The tests that use the Dask cluster share one xdist group (``dask-cluster``), so a test session starts one
+cluster of 2 worker processes, not one per xdist worker and module. Sweep workers keep their Numba caches in
+slots under one cache root per test session (``$VPPSIM_WORKER_CACHE``), not under the user's cache directory.
+"""
 
 from __future__ import annotations
 
 import pytest
 
+from vppsim.sweep.workers import WORKER_CACHE_VARIABLE
 
-@pytest.fixture(scope="module")
+
+@pytest.fixture(scope="session", autouse=True)
+def worker_cache_root(tmp_path_factory):
+    """The session's root of the sweep workers' cache slots, handed to spawned workers by the environment."""
+    root = tmp_path_factory.mktemp("worker-cache")
+    patch = pytest.MonkeyPatch()
+    patch.setenv(WORKER_CACHE_VARIABLE, str(root))
+    yield root
+    patch.undo()
+
+
+@pytest.fixture(scope="session")
 def dask_cluster():
     """A real Dask LocalCluster on loopback: 2 worker processes with 1 thread each."""
     from distributed import LocalCluster

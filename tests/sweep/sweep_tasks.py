@@ -46,11 +46,20 @@ def die_once(marker_path: str) -> int:
     return os.getpid()
 
 
-def worker_settings(_: object) -> dict:
-    """The cache slot and thread budget of the worker running this task (after a pause, so both workers take one)."""
+def worker_settings(barrier: tuple[str, int]) -> dict:
+    """The cache slot and thread budget of the worker running this task. ``barrier`` = (directory, count): the
+    task signs in there and waits until ``count`` tasks have, so ``count`` tasks run on ``count`` workers at
+    once (none can take a second one while its first waits); it gives up after two minutes."""
     from vppsim.sweep.workers import worker_settings as settings
 
-    time.sleep(0.3)
+    directory, count = Path(barrier[0]), barrier[1]
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / str(os.getpid())).touch()
+    deadline = time.monotonic() + 120.0
+    while len(list(directory.iterdir())) < count:
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"only {len(list(directory.iterdir()))} of {count} tasks started on their own workers")
+        time.sleep(0.01)
     return settings()
 
 

@@ -11,6 +11,9 @@ import sweep_tasks
 from vppsim.sweep.executors import ClusterUnreachable, DaskExecutor, LocalProcessExecutor
 from vppsim.sweep.workers import available_cores
 
+#: One worker runs this module under `pytest -n 2 --dist loadgroup`, with the session's one Dask cluster.
+pytestmark = pytest.mark.xdist_group("dask-cluster")
+
 
 @pytest.fixture
 def local_executor(tmp_path):
@@ -83,7 +86,8 @@ def test_local_worker_death_without_retries_fails_only_that_task(local_executor,
 
 
 def test_local_workers_get_private_cache_slots_and_their_thread_share(local_executor, tmp_path):
-    outcomes = local_executor.run(sweep_tasks.worker_settings, {"a": None, "b": None})
+    barrier = (str(tmp_path / "barrier"), 2)
+    outcomes = local_executor.run(sweep_tasks.worker_settings, {"a": barrier, "b": barrier})
     settings = [outcome.value for outcome in outcomes.values()]
     assert {setting["slot"] for setting in settings} == {str(tmp_path / "cache" / f"slot-{n}") for n in (0, 1)}
     assert all(setting["cache_directory"] == setting["slot"] for setting in settings)
@@ -91,8 +95,9 @@ def test_local_workers_get_private_cache_slots_and_their_thread_share(local_exec
     assert settings[0]["pid"] != settings[1]["pid"]
 
 
-def test_dask_workers_get_private_cache_slots_and_their_thread_share(dask_executor, dask_cache_root):
-    outcomes = dask_executor.run(sweep_tasks.worker_settings, {"a": None, "b": None})
+def test_dask_workers_get_private_cache_slots_and_their_thread_share(dask_executor, dask_cache_root, tmp_path):
+    barrier = (str(tmp_path / "barrier"), 2)
+    outcomes = dask_executor.run(sweep_tasks.worker_settings, {"a": barrier, "b": barrier})
     settings = [outcome.value for outcome in outcomes.values()]
     assert {setting["slot"] for setting in settings} == {str(dask_cache_root / f"slot-{n}") for n in (0, 1)}
     assert all(setting["cache_directory"] == setting["slot"] for setting in settings)

@@ -13,6 +13,7 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 import sweep_tasks
 import typer
 import xarray as xr
@@ -26,7 +27,6 @@ from vppsim.sweep import RowOutcome, run_sweep
 from vppsim.sweep.commands import status, sweep
 from vppsim.sweep.driver import SWEEP_FAILED_EXIT_CODE
 from vppsim.sweep.plan import PointState, plan_sweep
-from vppsim.sweep.workers import default_cache_root
 
 TWO_PRESSURES = "loading.underpressure=20e3,60e3"
 
@@ -107,6 +107,7 @@ def _steady_metrics(directory: Path) -> dict:
     return {"per_cycle": summary["per_cycle"], "steady": summary["steady"], "cycles": summary["cycles"]}
 
 
+@pytest.mark.xdist_group("dask-cluster")  # the session's one cluster (tests/sweep/conftest.py)
 def test_dask_local_cluster_gives_the_local_executors_metrics(tmp_path, dask_cluster):
     local = _sweep(tmp_path / "local", TWO_PRESSURES)
     distributed = _sweep(tmp_path / "dask", TWO_PRESSURES, executor="dask", scheduler=dask_cluster.scheduler_address)
@@ -127,6 +128,7 @@ def test_dask_local_cluster_gives_the_local_executors_metrics(tmp_path, dask_clu
             )
 
 
+@pytest.mark.xdist_group("dask-cluster")  # the session's one cluster (tests/sweep/conftest.py)
 def test_a_dask_worker_killed_mid_sweep_does_not_lose_or_corrupt_runs(tmp_path, dask_cluster):
     from distributed import Client
 
@@ -194,8 +196,9 @@ def test_a_killed_driver_leaves_only_unfinished_runs_for_the_rerun(tmp_path):
         driver.wait()
 
     plan = plan_sweep(QUICK_STUDY, [*TINY_OVERRIDES, axis], results_root=tmp_path)
-    # The worker gets SIGKILL when its driver dies; it may take a moment to be gone (and reaped).
-    deadline = time.monotonic() + 30
+    # The worker gets SIGKILL when its driver dies; it may take a moment to be gone (and reaped). The deadline
+    # only ends a broken test.
+    deadline = time.monotonic() + 120
     while PointState.RUNNING in (states := [plan.state(point) for point in plan.points]):
         assert time.monotonic() < deadline, "the worker outlived its driver"
         time.sleep(0.1)

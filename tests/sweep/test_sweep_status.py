@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import time
 
 import pytest
 import typer
@@ -11,7 +14,7 @@ from typer.testing import CliRunner
 
 import vppsim.cli
 from vppsim.errors import UserError
-from vppsim.store.runs import RunState
+from vppsim.store.runs import HEARTBEAT_FILE, RunState
 from vppsim.sweep.commands import status, sweep
 from vppsim.sweep.plan import plan_sweep
 from vppsim.sweep.status import runs_status, state_counts
@@ -45,8 +48,13 @@ def test_every_run_has_its_state_and_differing_fields(results_root, four_runs):
     assert state_counts(statuses) == {state: 1 for state in RunState}
 
 
-def test_an_old_heartbeat_makes_a_live_run_stale(results_root, four_runs):
-    statuses = runs_status(results_root, stale_after=0.0)
+def test_an_old_heartbeat_makes_a_live_run_stale(results_root, four_runs, tmp_path):
+    copy = tmp_path / "results"
+    shutil.copytree(results_root, copy)
+    an_hour_ago = time.time() - 3600
+    for heartbeat in copy.glob(f"quick/*/{HEARTBEAT_FILE}"):
+        os.utime(heartbeat, (an_hour_ago, an_hour_ago))
+    statuses = runs_status(copy, stale_after=60.0)
     assert sorted(entry.state.value for entry in statuses) == ["done", "failed", "stale", "stale"]
 
 

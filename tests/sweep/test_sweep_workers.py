@@ -78,7 +78,8 @@ def test_local_workers_die_with_a_killed_driver(tmp_path):
         worker_pid = int(pid_file.read_text())
         driver.send_signal(signal.SIGKILL)
         driver.wait()
-        deadline = time.monotonic() + 10
+        # The kernel signals the worker when its parent dies (prctl); the deadline only ends a broken test.
+        deadline = time.monotonic() + 120
         while _alive(worker_pid):
             assert time.monotonic() < deadline, "the worker outlived its driver"
             time.sleep(0.05)
