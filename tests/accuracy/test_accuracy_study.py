@@ -86,7 +86,7 @@ def tiny_table(tmp_path_factory):
     return accuracy_study(load_spec(QUICK_STUDY, TINY), "dt", [0.6, 0.3], tolerance=0.05, results_root=root), root
 
 
-def test_two_rung_study_measures_cost_and_error_against_the_finest(tiny_table):
+def test_two_rung_study_measures_cost_and_error_against_the_finest(tiny_table, real_runs):
     table, _ = tiny_table
     coarse, finest = table.rows
     assert (coarse.label, finest.label) == ("time_step_safety=0.6", "time_step_safety=0.3")
@@ -96,12 +96,22 @@ def test_two_rung_study_measures_cost_and_error_against_the_finest(tiny_table):
     assert finest.time_step == pytest.approx(0.5 * coarse.time_step, rel=1e-12)
     assert finest.particle_steps / coarse.particle_steps == pytest.approx(2.0, rel=0.05)
     assert coarse.wall_time > 0 and finest.wall_time > 0
-    assert coarse.dissipated_energy > 0 and finest.dissipated_energy > 0
-    expected = abs(coarse.dissipated_energy - finest.dissipated_energy) / finest.dissipated_energy
-    assert coarse.dissipated_energy_error == pytest.approx(expected, rel=1e-12)
-    passing = [row for row in table.rows if row.within_tolerance]
-    assert table.recommended == min(passing, key=lambda row: row.wall_time).label
+    # The table's energies and error are those of the runs as run.nc stores them.
+    stored = [real_runs.stored_steady_means(row.run_directory)["dissipated_energy"] for row in (coarse, finest)]
+    assert [coarse.dissipated_energy, finest.dissipated_energy] == pytest.approx(stored, rel=1e-9)
+    assert stored[0] > 0 and stored[1] > 0
+    assert coarse.dissipated_energy_error == pytest.approx(abs(stored[0] - stored[1]) / stored[1], rel=1e-9)
     assert "cheapest within 0.05" in table.format()
+
+
+def test_the_recommendation_at_a_vanishing_tolerance_is_the_reference(tiny_table):
+    """No coarse rung is exact, so with a tolerance of 1e-12 only the reference qualifies (the finished runs are
+    reused)."""
+    _, root = tiny_table
+    strict = accuracy_study(load_spec(QUICK_STUDY, TINY), "dt", [0.6, 0.3], tolerance=1e-12, results_root=root)
+    coarse, finest = strict.rows
+    assert coarse.dissipated_energy_error > 0.0 and not coarse.within_tolerance
+    assert strict.recommended == finest.label == "time_step_safety=0.3"
 
 
 def test_a_finished_ladder_is_reused_with_its_recorded_wall_times(tiny_table):

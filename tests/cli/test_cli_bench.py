@@ -1,44 +1,57 @@
-"""`vppsim bench --json`: the document the issue fixes (results entries, speed-up), and rates that are what they
-claim to be (particle-steps over wall time of the entry). Timings themselves are never asserted."""
+"""`vppsim bench --json`: the document the issue fixes (results entries, speed-up), and rates that the run
+could really have reached: the windows the rates claim fit inside the wall time measured here, around the
+command, by the test itself. Timings themselves are never bounded."""
 
 from __future__ import annotations
 
 import json
+import time
 
 import pytest
 from typer.testing import CliRunner
 
 from vppsim.cli import app
 
+REPEATS = 2
+STEPS = 20
+
 ENTRY_KEYS = {"scene", "backend", "threads", "particles", "steps", "wall_time", "particle_steps_per_second"}
 
 
 @pytest.fixture(scope="module")
-def bench_document() -> dict:
+def bench_run() -> tuple[dict, float]:
+    """(the --json document, the wall time [s] of the whole command as measured around it)."""
+    start = time.perf_counter()
     result = CliRunner().invoke(
-        app, ["bench", "--scenes", "column", "--threads", "1,2", "--steps", "20", "--repeats", "2", "--json"]
+        app, ["bench", "--scenes", "column", "--threads", "1,2", "--steps", str(STEPS), "--repeats", str(REPEATS),
+              "--json"]
     )
+    elapsed = time.perf_counter() - start
     assert result.exit_code == 0, result.output
-    return json.loads(result.stdout)
+    return json.loads(result.stdout), elapsed
 
 
-def test_every_entry_has_the_documented_keys_and_a_consistent_rate(bench_document):
+def test_every_entry_has_the_documented_keys_and_a_rate_the_run_could_reach(bench_run):
+    bench_document, elapsed = bench_run
     entries = bench_document["results"]
     # two thread counts plus the five effect variants on one thread
     assert len(entries) == 7
     for entry in entries:
         assert ENTRY_KEYS <= set(entry)
         assert entry["scene"] == "column" and entry["backend"] == "numba"
-        assert entry["particles"] == 10_000 and entry["steps"] == 20
-        assert entry["wall_time"] > 0.0
-        assert entry["particle_steps_per_second"] == pytest.approx(20 * 10_000 / entry["wall_time"], rel=1e-12)
+        assert entry["particles"] == 10_000 and entry["steps"] == STEPS
+    # Each entry is the best of REPEATS timed windows of STEPS steps, run one after the other: all of them,
+    # at no less than the claimed best window each, fit into the command's own wall time.
+    claimed = sum(STEPS * entry["particles"] / entry["particle_steps_per_second"] for entry in entries)
+    assert 0.0 < REPEATS * claimed < elapsed, (claimed, elapsed)
     assert [entry["threads"] for entry in entries[:2]] == [1, 2]
     assert {entry["note"] for entry in entries[2:]} == {
         "all effects", "without friction", "without local damping", "without gravity", "without the cylinder wall",
     }
 
 
-def test_speedup_is_the_ratio_of_the_two_thread_and_one_thread_rates(bench_document):
+def test_speedup_is_the_ratio_of_the_two_thread_and_one_thread_rates(bench_run):
+    bench_document, _ = bench_run
     one, two = bench_document["results"][:2]
     assert bench_document["speedup"] == pytest.approx(
         two["particle_steps_per_second"] / one["particle_steps_per_second"], rel=1e-12

@@ -30,7 +30,7 @@ def finished_run(root, synthetic, *, frames=3, particles=50, spec_hash="vtk"):
 
 def read_polydata(path):
     """(points (N, 3), {array name: values}, TimeValue) of a .vtp read by VTK's own XML reader."""
-    vtk = pytest.importorskip("vtk")
+    import vtk  # a test dependency (pyproject [test]): a missing one fails, never skips
     from vtk.util.numpy_support import vtk_to_numpy
 
     reader = vtk.vtkXMLPolyDataReader()

@@ -13,11 +13,15 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from vppsim.scene.build import build_scene
 from vppsim.scene.envelope import MEMBRANE_EQUIVALENT_FACTOR
+from vppsim.spec.load import load_spec
 
 _BENCHMARK = Path(__file__).resolve().parents[2] / "benchmarks" / "foil_inflation.py"
+STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
 #: One worker runs the whole module under `pytest -n 2 --dist loadgroup`, so the shared runs happen once.
 pytestmark = pytest.mark.xdist_group("physics-foil-inflation")
@@ -51,9 +55,18 @@ def results():
     return run
 
 
-def test_membrane_equivalent_factor_is_two():
-    """The derivation: one link line per 4 r_kf, links 2 r_kf long, so the net's membrane stiffness is k_n / 2."""
-    assert MEMBRANE_EQUIVALENT_FACTOR == 2.0
+@pytest.mark.parametrize("study", ["quick", "paper_table1"])
+def test_membrane_equivalent_factor_is_the_lattice_s(study):
+    """The factor the membrane-equivalent rule divides by is the built net's: axial link lines a distance w apart
+    around the circumference, each a chain of links of rest length l, give the net an axial membrane stiffness
+    k_n l / w, so E_f t_f needs k_n = (w / l) E_f t_f. Counted on the envelope vppsim builds for the study."""
+    lattice = build_scene(load_spec(STUDIES / f"{study}.yaml", ["granules.count=none"])).lattice
+    first, second = lattice.links[:, 0], lattice.links[:, 1]  # foil particles come first: index = site
+    axial = lattice.site_k[first] == lattice.site_k[second]
+    lines = np.unique(lattice.site_k[first[axial]]).size
+    spacing = 2 * math.pi * lattice.s_rm / lines
+    length = float(np.mean(lattice.link_rest_length[axial]))
+    assert spacing / length == pytest.approx(MEMBRANE_EQUIVALENT_FACTOR, rel=1.5 / lattice.n_kfc)
 
 
 def test_prediction_formula():

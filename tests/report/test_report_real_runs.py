@@ -61,7 +61,7 @@ class ReportPage(html.parser.HTMLParser):
             self._cell.append(data)
 
 
-def assert_report_of(paths, out_dir, *, run_count, expected_figures):
+def assert_report_of(real_runs, paths, out_dir, *, run_count, expected_figures):
     """Render the report of ``paths`` (``run_count`` runs) and check figures, tables and metrics.csv; return the
     parsed page and the underpressures [kPa] of the metrics table."""
     report = make_report(paths, out_dir)
@@ -94,7 +94,19 @@ def assert_report_of(paths, out_dir, *, run_count, expected_figures):
         assert int(row["cycles"]) >= 2
         assert math.isfinite(float(row["secant_stiffness_mean [N m-1]"]))
         assert float(row["secant_stiffness_mean [N m-1]"]) > 0
+    assert_numbers_are_the_runs(real_runs, rows, metrics_rows)
     return page, pressures
+
+
+def assert_numbers_are_the_runs(real_runs, csv_rows, table_rows):
+    """metrics.csv and the report's metrics table show what each run's run.nc stores (its per-cycle metrics,
+    written when the run finished, over the cycles it flags steady)."""
+    for row, cells in zip(csv_rows, table_rows):
+        means = real_runs.stored_steady_means(row["path"])
+        for name, value in means.items():
+            unit = real_runs.STORED_METRIC_UNITS[name]
+            assert float(row[f"{name}_mean [{unit}]"]) == pytest.approx(value, rel=1e-9), name
+        assert float(cells[3].split("±")[0]) == pytest.approx(1e3 * means["dissipated_energy"], rel=1e-3)  # mJ, 4 digits
 
 
 def single_run_figures():
@@ -114,19 +126,19 @@ def tiny_pressure_set(real_runs, real_results_root):
     ]
 
 
-def test_report_of_the_tiny_quick_study(tiny_pressure_set, tmp_path):
+def test_report_of_the_tiny_quick_study(real_runs, tiny_pressure_set, tmp_path):
     quick_run = tiny_pressure_set[-1]
-    page, pressures = assert_report_of([quick_run], tmp_path / "report", run_count=1, expected_figures=single_run_figures())
+    page, pressures = assert_report_of(real_runs, [quick_run], tmp_path / "report", run_count=1, expected_figures=single_run_figures())
     assert pressures == [60.0]
     assert page.tables["provenance"][0][1] == "numba"
 
 
-def test_report_of_a_tiny_three_pressure_set(tiny_pressure_set, tmp_path):
+def test_report_of_a_tiny_three_pressure_set(real_runs, tiny_pressure_set, tmp_path):
     results_root = tiny_pressure_set[0].parent
     # Given as run directories or as the study directory holding them, the report is the same set.
     for name, paths in (("runs", tiny_pressure_set), ("study", [results_root])):
         out_dir = tmp_path / name
-        _, pressures = assert_report_of(paths, out_dir, run_count=3, expected_figures=pressure_set_figures())
+        _, pressures = assert_report_of(real_runs, paths, out_dir, run_count=3, expected_figures=pressure_set_figures())
         assert pressures == [float(kpa) for kpa in UNDERPRESSURES_KPA]
 
 
@@ -143,6 +155,6 @@ def test_report_of_the_quick_study_and_its_three_pressure_set(real_runs, tmp_pat
                               cwd=real_runs.REPOSITORY, timeout=1800)
         assert done.returncode == 0, done.stderr
         runs.append(real_runs.REPOSITORY / done.stdout.splitlines()[0].split(": ", 1)[1].strip())
-    assert_report_of([runs[-1]], tmp_path / "quick", run_count=1, expected_figures=single_run_figures())
-    _, pressures = assert_report_of(runs, tmp_path / "set", run_count=3, expected_figures=pressure_set_figures())
+    assert_report_of(real_runs, [runs[-1]], tmp_path / "quick", run_count=1, expected_figures=single_run_figures())
+    _, pressures = assert_report_of(real_runs, runs, tmp_path / "set", run_count=3, expected_figures=pressure_set_figures())
     assert pressures == [float(kpa) for kpa in UNDERPRESSURES_KPA]

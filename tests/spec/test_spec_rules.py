@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from vppsim.scene.build import derived_quantities
 from vppsim.spec.errors import SpecError, SpecWarning
 from vppsim.spec.load import load_spec, load_spec_text
 from vppsim.spec.rules import circumference_count, height_count, inner_diameter
@@ -38,7 +39,6 @@ def test_lattice_counts_of_table_1():
 
 @pytest.mark.parametrize("study", ["paper_table1", "quick"])
 def test_lattice_counts_agree_with_the_scene(study):
-    derived_quantities = pytest.importorskip("vppsim.scene.build").derived_quantities
     spec = load_spec(STUDIES / f"{study}.yaml")
 
     derived = derived_quantities(spec)
