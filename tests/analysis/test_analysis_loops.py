@@ -178,9 +178,19 @@ def test_run_dataset_loop_area_matches_the_energy_ledger(make_dataset):
     assert metrics["steady"].attrs["steady_state_reached"] == 1
 
 
-def test_dissipation_grows_with_underpressure(make_dataset):
-    energies = [float(cycle_metrics(make_dataset(p))["dissipated_energy"][-1]) for p in (20e3, 60e3)]
-    assert energies[1] > energies[0]
+@pytest.mark.parametrize("underpressure", [20e3, 60e3])
+def test_dissipation_of_the_synthetic_damper_is_its_analytic_loop_area(make_dataset, synthetic, underpressure):
+    """The last of 8 cycles of the synthetic damper (F = k x + F_y tanh(ẋ / v_s) + c ẋ, tests/store/synthetic.py):
+    the spring stores and returns, the smoothed Coulomb term dissipates F_y A ∫ tanh(20 cos θ) cos θ dθ
+    (v_s = ẋ_max / 20; the friction level has reached 1 − 0.6 e^−7 of its steady value) and the viscous term
+    π c ω A² — integrated here by quadrature, not by the loop code."""
+    theta = np.linspace(0.0, 2.0 * np.pi, 200_001)
+    smoothed_coulomb = float(np.trapezoid(np.tanh(20.0 * np.cos(theta)) * np.cos(theta), theta))
+    amplitude, omega = synthetic.AMPLITUDE, 2.0 * np.pi * synthetic.FREQUENCY
+    level = synthetic.friction_force(underpressure) * (1.0 - 0.6 * math.exp(-7.0))
+    expected = level * amplitude * smoothed_coulomb + np.pi * synthetic.VISCOUS_DAMPING * omega * amplitude**2
+    measured = float(cycle_metrics(make_dataset(underpressure))["dissipated_energy"][-1])
+    assert measured == pytest.approx(expected, rel=1e-3)  # sampling: 200 a cycle (3e-5 seen)
 
 
 def test_add_cycle_metrics_merges_and_survives_netcdf(make_dataset, tmp_path):
