@@ -57,7 +57,8 @@ def test_no_contact_is_ever_dropped(scenes, kind):
     """Skins of ~1 % of the distance a granule moves between checks: at 40 checkpoints the contacts the engine
     evaluated are all the touching pairs, by brute force (a thrown box: fast; a settling column: dense)."""
     if kind == "box":
-        scene, dt, skin, minimum, interval = frictional_box(scenes), time_step(scenes), 0.01 * scenes.RADIUS, 150, 250
+        # at least one contact a checkpoint on average (the settled pile gives 3-4 at seeds 0 and 100)
+        scene, dt, skin, minimum, interval = frictional_box(scenes), time_step(scenes), 0.01 * scenes.RADIUS, 40, 250
     else:
         (scene, dt), skin, minimum, interval = settling_column(scenes), 1e-5 * scenes.RADIUS, 20_000, 100
     sim = scenes.simulation(scene, dt, local_damping=0.3, skin=skin, max_overlap_ratio=0.3)

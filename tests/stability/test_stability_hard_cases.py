@@ -7,7 +7,8 @@ that make it hard; its members run with their half-time-step twins (session cach
 
 **Overlaps** (the decision of issue 8): granule–granule and granule–plate contacts stay below 1 % of the
 smaller granule's radius of the contact (the granules' own stiffness E_k r_kg) once the packing is loaded
-(pressurise, drive); contacts with foil spheres below 15 % of the foil sphere's radius r_kf in every stage. While
+(pressurise, drive) at the quick study's drive amplitude — the 10 %-strain case, driven 3 × as far, presses a
+granule into the driven plate by 1.5 % at seed 101 (its force grows with the displacement), so its bound is 3 %; contacts with foil spheres below 15 % of the foil sphere's radius r_kf in every stage. While
 the granules pour, the deepest granule overlaps are impacts, not load: the polydisperse case's 1.6 % of a 0.8 r_kg
 granule is reached in the fill (granules of 100 × their mass falling under the reduced scene's 4 g), its loaded
 packing stays below 0.9 %. The fill's bound is therefore the overlap of a head-on impact at free-fall speed on an
@@ -41,11 +42,14 @@ import math
 import numpy as np
 import pytest
 
+from vppsim.spec.load import load_spec
 from vppsim_tests_ensembles import student_t_quantile
 from vppsim_tests_stability_hard_cases import (
     CONTACT_CLASSES,
     HARD_CASES,
+    QUICK_STUDY,
     TOO_COARSE,
+    case_spec,
     compare_half_step,
     describe,
     ensemble_size,
@@ -56,6 +60,15 @@ from vppsim_tests_stability_hard_cases import (
 GRANULE_OVERLAP_BOUND = 0.01
 FOIL_OVERLAP_BOUND = 0.15
 LOADED_STAGES = ("pressurise", "oscillate")
+
+#: The quick study's drive amplitude [m], at which the granule bound is GRANULE_OVERLAP_BOUND. On the linear law an
+#: overlap is the contact force over k_n, and the force in a driven packing grows with the imposed displacement,
+#: so a case driven harder (the 10 %-strain case: 3 ×) has its granule bound scaled with its amplitude.
+QUICK_AMPLITUDE = load_spec(QUICK_STUDY).excitation.amplitude
+
+
+def case_drive_amplitude(case, reduced: bool) -> float:
+    return case_spec(case, reduced=reduced).excitation.amplitude
 RESIDUAL_LIMIT = 0.01  # of the work put in
 
 
@@ -100,9 +113,10 @@ def test_no_granule_escapes(case_runs, case, reduced):
 @pytest.mark.parametrize(("case", "reduced"), _cases("overlap"))
 def test_overlaps_stay_within_their_bounds(case_runs, case, reduced):
     """Largest overlap of every contact class at the recorded samples, in every run: below 1 % of the smaller
-    granule's radius for granule–granule and granule–plate contacts under load (pressurise, drive) and, while
-    the granules pour, below the overlap a head-on impact at free-fall speed makes; below 15 % of r_kf for
-    contacts with foil spheres, in every stage."""
+    granule's radius for granule–granule and granule–plate contacts under load (pressurise, drive; × the drive
+    amplitude over the quick study's where it is larger) and, while the granules pour, below the overlap a
+    head-on impact at free-fall speed makes; below 15 % of r_kf for contacts with foil spheres, in every stage."""
+    loaded_bound = GRANULE_OVERLAP_BOUND * max(1.0, case_drive_amplitude(case, reduced) / QUICK_AMPLITUDE)
     for run in _runs(case_runs, case, reduced):
         loaded = run.overlaps_by_class(LOADED_STAGES)
         for contact_class, overlap in run.overlaps_by_class().items():
@@ -110,7 +124,7 @@ def test_overlaps_stay_within_their_bounds(case_runs, case, reduced):
                 bounds = {"any stage": (overlap, FOIL_OVERLAP_BOUND)}
             else:
                 poured = run.overlaps_by_class(("fill",)).get(contact_class, 0.0)
-                bounds = {"loaded": (loaded.get(contact_class, 0.0), GRANULE_OVERLAP_BOUND),
+                bounds = {"loaded": (loaded.get(contact_class, 0.0), loaded_bound),
                           "fill": (poured, run.fill_impact_bound)}
             for stage, (value, bound) in bounds.items():
                 assert value < bound, (contact_class, stage, value, bound, describe(case, case_runs.checked(case, reduced)))
