@@ -360,8 +360,9 @@ class CaseRuns:
 FALSE_ALARM = 1e-3
 
 #: Halving the step must not change the mean E_d by more than this (relative), whatever the noise: the bound an
-#: ensemble of 8 noisy members can hold without false alarms (the stiff-granule case's paired differences spread
-#: by ~18 %, a standard error of ~6 %, so 25 % is 4 of them).
+#: ensemble of 8 noisy members can hold without false alarms. Measured standard errors: reference 2.7 %, 0.9 limit
+#: 5.4 %, empty envelope 1.9 % (25 % is 4.6 or more of them); the stiff granules (slow) 7.4 %, where 25 % is 3.4 of
+#: them, a false alarm about once in a hundred runs.
 HALF_STEP_BOUND = 0.25
 
 

@@ -7,8 +7,11 @@ that make it hard; its members run with their half-time-step twins (session cach
 
 **Overlaps** (the decision of issue 8): granule–granule and granule–plate contacts stay below 1 % of the
 smaller granule's radius of the contact (the granules' own stiffness E_k r_kg) once the packing is loaded
-(pressurise, drive) at the quick study's drive amplitude — the 10 %-strain case, driven 3 × as far, presses a
-granule into the driven plate by 1.5 % at seed 101 (its force grows with the displacement), so its bound is 3 %; contacts with foil spheres below 15 % of the foil sphere's radius r_kf in every stage. While
+(pressurise, drive) at the quick study's load (0.06 MPa, 0.4 mm), and a case that loads harder gets its bound
+scaled by the ratio (:func:`load_factor`: a linear contact's overlap is its force over k_n): the 10 %-strain case,
+driven 3 × as far, presses a granule into the driven plate by 1.5 % at seed 101 (bound 3 %); at 0.2 MPa a
+granule–plate contact reaches 0.93 % at seed 1 (any stage) and the full-size case reached 1.22 % in the
+previous session's run (bound 3.3 %); contacts with foil spheres below 15 % of the foil sphere's radius r_kf in every stage. While
 the granules pour, the deepest granule overlaps are impacts, not load: the polydisperse case's 1.6 % of a 0.8 r_kg
 granule is reached in the fill (granules of 100 × their mass falling under the reduced scene's 4 g), its loaded
 packing stays below 0.9 %. The fill's bound is therefore the overlap of a head-on impact at free-fall speed on an
@@ -61,14 +64,18 @@ GRANULE_OVERLAP_BOUND = 0.01
 FOIL_OVERLAP_BOUND = 0.15
 LOADED_STAGES = ("pressurise", "oscillate")
 
-#: The quick study's drive amplitude [m], at which the granule bound is GRANULE_OVERLAP_BOUND. On the linear law an
-#: overlap is the contact force over k_n, and the force in a driven packing grows with the imposed displacement,
-#: so a case driven harder (the 10 %-strain case: 3 ×) has its granule bound scaled with its amplitude.
-QUICK_AMPLITUDE = load_spec(QUICK_STUDY).excitation.amplitude
+#: The quick study, whose load (underpressure 0.06 MPa, drive amplitude 0.4 mm) the granule bound is stated at.
+QUICK = load_spec(QUICK_STUDY)
 
 
-def case_drive_amplitude(case, reduced: bool) -> float:
-    return case_spec(case, reduced=reduced).excitation.amplitude
+def load_factor(case, reduced: bool) -> float:
+    """How much harder than the quick study ``case`` loads its granules (≥ 1): its underpressure and drive
+    amplitude over the quick study's, where larger. On the linear law an overlap is the contact force over k_n,
+    and the forces of a confined, driven packing grow with the confining pressure and the imposed displacement,
+    so the granule bound stated at the quick study's load scales with the case's."""
+    spec = case_spec(case, reduced=reduced)
+    pressure = max(1.0, spec.loading.underpressure / QUICK.loading.underpressure)
+    return pressure * max(1.0, spec.excitation.amplitude / QUICK.excitation.amplitude)
 RESIDUAL_LIMIT = 0.01  # of the work put in
 
 
@@ -113,10 +120,10 @@ def test_no_granule_escapes(case_runs, case, reduced):
 @pytest.mark.parametrize(("case", "reduced"), _cases("overlap"))
 def test_overlaps_stay_within_their_bounds(case_runs, case, reduced):
     """Largest overlap of every contact class at the recorded samples, in every run: below 1 % of the smaller
-    granule's radius for granule–granule and granule–plate contacts under load (pressurise, drive; × the drive
-    amplitude over the quick study's where it is larger) and, while the granules pour, below the overlap a
+    granule's radius for granule–granule and granule–plate contacts under load (pressurise, drive; × the case's
+    :func:`load_factor`) and, while the granules pour, below the overlap a
     head-on impact at free-fall speed makes; below 15 % of r_kf for contacts with foil spheres, in every stage."""
-    loaded_bound = GRANULE_OVERLAP_BOUND * max(1.0, case_drive_amplitude(case, reduced) / QUICK_AMPLITUDE)
+    loaded_bound = GRANULE_OVERLAP_BOUND * load_factor(case, reduced)
     for run in _runs(case_runs, case, reduced):
         loaded = run.overlaps_by_class(LOADED_STAGES)
         for contact_class, overlap in run.overlaps_by_class().items():
