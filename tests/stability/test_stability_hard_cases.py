@@ -5,37 +5,37 @@ Each case (tests/stability/hard_cases.py: HARD_CASES) is the quick study reduced
 that make it hard; its members run with their half-time-step twins (session cache). The full-size variants
 (the unreduced quick study) are marked slow. Every bound is asserted in every case, in every member and twin.
 
-**Overlaps** (the decision of issue 8): granule–granule and granule–plate contacts stay below 1 % of the
-smaller granule's radius of the contact (the granules' own stiffness E_k r_kg) once the packing is loaded
-(pressurise, drive) at the quick study's load (0.06 MPa, 0.4 mm), and a case that loads harder gets its bound
-scaled by the ratio (:func:`load_factor`: a linear contact's overlap is its force over k_n): the 10 %-strain case,
-driven 3 × as far, presses a granule into the driven plate by 1.5 % at seed 101 (bound 3 %); at 0.2 MPa a
-granule–plate contact reaches 0.93 % at seed 1 (any stage) and the full-size case reached 1.22 % in the
-previous session's run (bound 3.3 %); contacts with foil spheres below 15 % of the foil sphere's radius r_kf in every stage. While
-the granules pour, the deepest granule overlaps are impacts, not load: the polydisperse case's 1.6 % of a 0.8 r_kg
-granule is reached in the fill (granules of 100 × their mass falling under the reduced scene's 4 g), its loaded
-packing stays below 0.9 %. The fill's bound is therefore the overlap of a head-on impact at free-fall speed on an
-undamped contact (hard_cases.fill_impact_overlap; 7.9 % for that case), which a pour that creates no energy cannot
-pass. The foil of Eq 2 is soft by design (a granule on a foil sphere:
-k_n = 1.5e5 N/m in the quick study, against 1e6 N/m between two granules), so the driven top rings indent the
-outer granules into it by several per cent of r_kf (Table 1 at 0.06 MPa: 12.6 %), and at that depth the net
-still keeps a granule out of its gaps: a granule of r_kg ≥ 2 r_kf passes between two foil spheres only past
-an overlap of about r_kf.
+**Overlaps** (the decision of issue 8), in every stage's samples:
+
+* granule–granule and granule–plate contacts under load (pressurise, drive) below 1 % of the smaller granule's
+  radius of the contact at the quick study's load (0.06 MPa, 0.4 mm), the bound scaled by how much harder a case
+  loads (:func:`load_factor`; a linear contact's overlap over its radius is F / (E r²)): the 10 %-strain case,
+  driven 3 × as far, pressed a granule into the driven plate by 1.5 % at seed 101 (bound 3 %); at 0.2 MPa a
+  granule–plate contact reached 0.93 % at seed 1 (any stage), the full-size case 1.22 % in the previous session's
+  run (bound 3.3 %); the polydisperse case's 0.8 r_kg granules 0.96 % on the plate (bound 1.56 %);
+* the same contacts while the granules pour: their deepest overlaps are impacts, not load (the polydisperse
+  case's 1.6 % of a 0.8 r_kg granule, granules of 100 × their mass falling under the reduced scene's 4 g), so
+  the bound is the overlap of a head-on impact at free-fall speed on an undamped contact
+  (hard_cases.fill_impact_overlap; 7.9 % for that case), which a pour that creates no energy cannot pass;
+* contacts with foil spheres below 15 % of the foil sphere's radius r_kf. The foil of Eq 2 is soft by design (a
+  granule on a foil sphere: k_n = 1.5e5 N/m in the quick study, against 1e6 N/m between two granules), so the
+  driven top rings indent the outer granules into it by several per cent of r_kf (up to 9 % here, Table 1 at
+  0.06 MPa: 12.6 %), and at that depth the net still keeps a granule out of its gaps: a granule of
+  r_kg ≥ 2 r_kf passes between two foil spheres only past an overlap of about r_kf.
 
 **The time step.** A loop of 40 granules is chaotic: its E_d moves by 10–20 % between granule placements and
 between cycles, so one run and its half-step twin cannot tell a step dependence from noise (a single pair moved
-by 3 % on one machine and by 35 % on another). An ensemble case (``HardCase.ensemble``) runs members — granule
+by 3 % on one machine and by 35 % on another). An ensemble case (``HardCase.members`` ≥ 3) runs members — granule
 placements (seeds 1–8, shifted with the suite's seed offset), or for the empty envelope time steps 0–5 %
 shorter — and each member forks into the case's step and half of it after one shared fill. The paired
 differences of the steady E_d (cycles 3–6) decide (:func:`compare_half_step`): the mean change must be within
 the t quantile of a 1e-3 false-alarm probability times its standard error (measured from the members in the
-same run, on the same machine; 14 % for the reference case), and within 25 % — the bound the noisiest ensemble
-(stiff granules, slow) holds without false alarms. A step that does change the
-loop fails it: :data:`TOO_COARSE` (2.2 × the critical estimate, forced) is rejected.
-The collapsing empty envelope is not judged by it: its folds are chaotic without a placement to vary (E_d over
-steps 0–3 % shorter spread by 82 %), so no ensemble of affordable size resolves 25 %. The stiff-granule case's
-ensemble costs 40 s a member (its step is 3x shorter) and is marked slow; ``make test`` checks its other bounds on
-its first member.
+same run, on the same machine; 14.6 % for the reference case), and within 25 % (hard_cases.HALF_STEP_BOUND). A
+step that does change the loop fails it: :data:`TOO_COARSE` (2.2 × the critical estimate, forced; −42 %) is
+rejected. The collapsing empty envelope is not judged by it: its folds are chaotic without a placement to vary
+(E_d over steps 0–3 % shorter spread by 82 %), so no ensemble of affordable size resolves 25 %. The stiff-granule
+case's ensemble costs 25 s a member (its step is 3 × shorter) and is marked slow; ``make test`` checks its other
+bounds on its first member.
 """
 
 from __future__ import annotations
@@ -70,12 +70,14 @@ QUICK = load_spec(QUICK_STUDY)
 
 def load_factor(case, reduced: bool) -> float:
     """How much harder than the quick study ``case`` loads its granules (≥ 1): its underpressure and drive
-    amplitude over the quick study's, where larger. On the linear law an overlap is the contact force over k_n,
-    and the forces of a confined, driven packing grow with the confining pressure and the imposed displacement,
-    so the granule bound stated at the quick study's load scales with the case's."""
+    amplitude over the quick study's, where larger, and (r_kg / smallest radius)² for a size spread. On the linear
+    law an overlap is the contact force over k_n = E r, so u / r = F / (E r²): the forces of a confined, driven
+    packing grow with the confining pressure and the imposed displacement, and the same force presses a smaller
+    granule deeper relative to its radius. The granule bound stated at the quick study's load scales with it."""
     spec = case_spec(case, reduced=reduced)
     pressure = max(1.0, spec.loading.underpressure / QUICK.loading.underpressure)
-    return pressure * max(1.0, spec.excitation.amplitude / QUICK.excitation.amplitude)
+    amplitude = max(1.0, spec.excitation.amplitude / QUICK.excitation.amplitude)
+    return pressure * amplitude / (1.0 - spec.granules.radius_spread) ** 2
 RESIDUAL_LIMIT = 0.01  # of the work put in
 
 
