@@ -12,8 +12,8 @@ additions that only observe or branch, never change the physics:
   half of it, through pressurise and drive. Forking keeps the packing, so the pair differs by the integration
   error of the loop and by the chaos that any perturbation of the trajectory sets off.
 
-A DEM loop of 40 granules is chaotic: a single pair says little about the step (seen: the same case moved by
-3 % on one machine and by 35 % on another). The half-step test therefore compares ensembles: the members of
+A DEM loop of 40 granules is chaotic: a single pair says little about the step (the stiff-granule case's pairs
+moved by +16 %, −15 % and −16 % at seeds 1–3 here, by 35 % on another machine in issue 13). The half-step test therefore compares ensembles: the members of
 a case are independent granule placements (seeds; the suite's seeds, shifted by ``VPPSIM_TEST_SEED_OFFSET``),
 or, for an envelope without granules, time steps a few per cent apart (which change the integration error by
 as little). :func:`compare_half_step` judges the members' paired differences against their own standard error,

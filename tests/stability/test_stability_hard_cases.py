@@ -24,8 +24,8 @@ that make it hard; its members run with their half-time-step twins (session cach
   r_kg ≥ 2 r_kf passes between two foil spheres only past an overlap of about r_kf.
 
 **The time step.** A loop of 40 granules is chaotic: its E_d moves by 10–20 % between granule placements and
-between cycles, so one run and its half-step twin cannot tell a step dependence from noise (a single pair moved
-by 3 % on one machine and by 35 % on another). An ensemble case (``HardCase.members`` ≥ 3) runs members — granule
+between cycles, so one run and its half-step twin cannot tell a step dependence from noise (the stiff-granule case's
+pairs moved by +16 %, −15 % and −16 % at seeds 1–3 here). An ensemble case (``HardCase.members`` ≥ 3) runs members — granule
 placements (seeds 1–8, shifted with the suite's seed offset), or for the empty envelope time steps 0–5 %
 shorter — and each member forks into the case's step and half of it after one shared fill. The paired
 differences of the steady E_d (cycles 3–6) decide (:func:`compare_half_step`): the mean change must be within
