@@ -424,7 +424,7 @@ def describe(case: HardCase, members: list[Member]) -> dict[str, Any]:
                 overlaps[name] = max(overlaps.get(name, 0.0), round(value, 5))
     return {
         "case": case.name,
-        "members": len(members),
+        "members": [member.label for member in members],
         "completed": [run.completed for member in members for run in member.runs].count(True),
         "time_step / limit": first.time_step / first.time_step_limit,
         "largest overlap / radius by class": overlaps,
