@@ -102,11 +102,17 @@ def _global_options(
 
 @app.command()
 def validate(study: StudyArgument, overrides: OverridesArgument = None) -> None:
-    """Check a study file (plus overrides) and print a one-line summary, or what is wrong and where."""
+    """Check a study file (plus overrides) and print a one-line summary, or what is wrong and where.
+
+    Refuses everything `vppsim run` refuses before it starts: besides the file's fields and rules, the scene
+    is built and the backend's checks applied (effects it lacks, the time step, whether it is installed).
+    """
+    from vppsim.preflight import preflight
     from vppsim.spec.load import load_spec, spec_hash
     from vppsim.spec.summary import summarize_spec
 
     spec = load_spec(study, overrides or ())
+    preflight(spec)
     typer.echo(f"OK {study}: {summarize_spec(spec)}; spec hash {spec_hash(spec)}")
 
 

@@ -350,3 +350,86 @@
   where: "command line override #1 'granules.radius.mean=0.001'"
   path: granules.radius
   mentions: ["single value"]
+
+# Backend name and options: checked against the named backend's options model (vppsim.engine.options).
+- id: unknown_backend
+  study: |
+    backend:
+      name: yadee
+  where: "study.yaml:2:9"
+  path: backend.name
+  mentions: ["'yadee'", "no backend", "'numba', 'yade'", "Did you mean 'yade'?"]
+
+- id: unknown_backend_option_suggests_closest
+  study: |
+    backend:
+      name: numba
+      options:
+        parallel_treshold: 100
+  where: "study.yaml:4:5"
+  path: backend.options.parallel_treshold
+  mentions: ["not an option of backend 'numba'", "Did you mean 'parallel_threshold'?"]
+
+- id: option_of_another_backend
+  study: |
+    backend:
+      options: {threads: 2}
+  where: "study.yaml:2:13"
+  path: backend.options.threads
+  mentions: ["not an option of backend 'numba'", "valid keys here: parallel_threshold"]
+
+- id: backend_option_wrong_type
+  study: |
+    backend:
+      options: {parallel_threshold: many}
+  where: "study.yaml:2:33"
+  path: backend.options.parallel_threshold
+  mentions: ["'many'", "valid integer", "Write a whole number", "Default: 3000"]
+
+- id: backend_option_out_of_range
+  study: |
+    backend:
+      name: yade
+      options:
+        timeout: -5
+  where: "study.yaml:4:14"
+  path: backend.options.timeout
+  mentions: ["-5", "greater than 0", "Seconds of wall time"]
+
+- id: backend_options_not_a_mapping
+  study: |
+    backend:
+      options: [parallel_threshold]
+  where: "study.yaml:2:3"
+  path: backend.options
+  mentions: ["must be a mapping", "lines below 'options:'."]
+
+- id: override_backend_option_wrong_type
+  study: "name: fine\n"
+  overrides: ["backend.options.parallel_threshold=2.5"]
+  where: "command line override #1 'backend.options.parallel_threshold=2.5'"
+  path: backend.options.parallel_threshold
+  mentions: ["2.5", "valid integer"]
+
+# Physically impossible requests.
+- id: amplitude_beyond_half_the_free_height
+  study: |
+    geometry:
+      envelope_radius: 0.006
+      envelope_height: 0.02
+      foil_sphere_radius: 0.0004
+      foil_thickness: 0.0008
+    excitation:
+      amplitude: 0.0081
+  where: "study.yaml:7:14"
+  path: excitation.amplitude
+  mentions: ["0.0081", "free height", "0.016 m", "below 0.008 m", "excitation.driven_rows (default, not written)"]
+
+- id: hertz_mindlin_poisson_ratio_above_half
+  study: |
+    granules:
+      contact_law: hertz-mindlin
+      poisson_ratio: 0.6
+  where: "study.yaml:3:18"
+  path: granules.poisson_ratio
+  mentions: ["0.6", "(-1, 0.5]", "granules.contact_law (at study.yaml:2:16)"]

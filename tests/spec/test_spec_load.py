@@ -50,7 +50,7 @@ def test_dump_writes_every_field():
     damping=st.floats(0, 0.99),
     name=st.from_regex(r"\A[A-Za-z0-9_.-]{1,20}\Z"),
     description=st.text(max_size=40),
-    options=st.dictionaries(st.text(min_size=1, max_size=5), st.integers() | st.booleans() | st.text(max_size=5)),
+    options=st.fixed_dictionaries({}, optional={"parallel_threshold": st.integers(1, 10**9)}),
 )
 def test_any_valid_spec_round_trips(underpressure, friction, damping, name, description, options):
     spec = StudySpec.model_validate(
@@ -157,7 +157,8 @@ def test_hash_changes_with_any_value():
         ("granules.count=250", ("granules", "count"), 250),
         ("numerics.time_step=null", ("numerics", "time_step"), None),
         ("numerics.time_step=2e-6", ("numerics", "time_step"), 2e-6),
-        ("backend.options.threads_per_block=[1, 2]", ("backend", "options", "threads_per_block"), [1, 2]),
+        ("backend.options.parallel_threshold=500", ("backend", "options", "parallel_threshold"), 500),
+        ("backend.name=yade", ("backend", "name"), "yade"),
     ],
 )
 def test_override_values_are_yaml(override, path, expected):

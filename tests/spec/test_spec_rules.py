@@ -114,16 +114,18 @@ def test_lattice_needs_eight_columns_and_rows(text, refused_path):
 
 
 def test_held_rows_must_leave_a_free_row():
-    # Table 1: n_kfh = 100, rows 2..99, so 98 rows; 97 held rows leave one free.
-    assert _refusal_paths("excitation:\n  driven_rows: 49\n  fixed_rows: 48\n") == []
-    assert _refusal_paths("excitation:\n  driven_rows: 50\n  fixed_rows: 48\n") == [("excitation", "driven_rows")]
+    # Table 1: n_kfh = 100, rows 2..99, so 98 rows; 97 held rows leave one free (its rings 1 mm apart, so the
+    # drive must stay below 0.5 mm).
+    text = "excitation:\n  amplitude: 0.0004\n  driven_rows: {driven}\n  fixed_rows: 48\n"
+    assert _refusal_paths(text.format(driven=49)) == []
+    assert _refusal_paths(text.format(driven=50)) == [("excitation", "driven_rows")]
 
 
 def test_sweep_axes_over_leaf_fields_are_accepted():
     text = (
         "sweep:\n  combine: zip\n  axes:\n"
         "    - {field: loading.underpressure, values: [1.0e4, 2.0e4]}\n"
-        "    - {field: backend.options.block, values: [32, 64]}\n"
+        "    - {field: backend.options.parallel_threshold, values: [32, 64]}\n"
     )
 
     assert _refusal_paths(text) == []

@@ -212,9 +212,9 @@ def problems_from_validation_error(error: ValidationError, data: Any, root: type
         elif first["type"] in ("model_type", "dict_type", "model_attributes_type"):
             resolved = _resolved(root, path)
             model = section_model(resolved.annotation) if resolved else None
-            keys = ", ".join(model.model_fields) if model else ""
+            keys = f" (valid keys: {', '.join(model.model_fields)})" if model else ""
             rule = f"{dotted(path)} is a section, so it must be a mapping of keys to values"
-            hint = f"Write it as indented 'key: value' lines below '{path[-1]}:' (valid keys: {keys})"
+            hint = f"Write it as indented 'key: value' lines below '{path[-1]}:'{keys}"
             problems.append(SpecProblem(path, first["input"], rule, hint))
         else:
             resolved = _resolved(root, path)

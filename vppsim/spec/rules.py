@@ -12,14 +12,16 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 import warnings
 from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError, create_model
 
 from vppsim.spec.errors import SpecError, SpecProblem, dotted
-from vppsim.spec.paths import PathError, resolve
+from vppsim.spec.messages import problems_from_validation_error
+from vppsim.spec.paths import PathError, closest_key, resolve
 
 if TYPE_CHECKING:
     from vppsim.spec.study import GeometrySpec, StudySpec
@@ -32,6 +34,12 @@ FREE_ROWS_MARGIN = 2
 
 _FLOOR_TOLERANCE = 1e-9
 """Added before floor() so that e.g. 0.05 / 0.0005 = 99.99999999999999 still counts as 100 rows."""
+
+HERTZ_MAX_POISSON_RATIO = 0.5
+"""Largest Poisson ratio of an isotropic elastic solid; the Hertz-Mindlin law takes nu as a true Poisson ratio."""
+
+MAX_AMPLITUDE_FRACTION = 0.5
+"""The drive amplitude must stay below this fraction of the free height it compresses (see _drive_rules)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,6 +225,148 @@ def _stage_rules(spec: StudySpec) -> list[Finding]:
     return findings
 
 
+def free_height(spec: StudySpec) -> tuple[float, str] | None:
+    """The height the drive compresses [m] and how it is measured, None when the lattice leaves none.
+
+    Foil envelope: from the highest fixed ring to the lowest driven ring, 2 r_kf (n_kfh - driven_rows -
+    fixed_rows - 1) (rings at z = 2 j r_kf, fixed rows j = 2 ..., driven rows ... n_kfh - 1). Rigid envelope:
+    from the bottom plate (3 r_kf) to the top plate (2 (n_kfh - 1) r_kf + r_kf), 2 r_kf (n_kfh - 2).
+    """
+    geometry, excitation = spec.geometry, spec.excitation
+    rows = height_count(geometry)
+    sphere_diameter = 2 * geometry.foil_sphere_radius
+    if geometry.envelope == "rigid":
+        if rows <= FREE_ROWS_MARGIN:
+            return None
+        return sphere_diameter * (rows - FREE_ROWS_MARGIN), "between the bottom and the top plate, 2 r_kf (n_kfh - 2)"
+    held_rows = excitation.driven_rows + excitation.fixed_rows
+    if rows < MIN_LATTICE_COUNT or held_rows >= rows - FREE_ROWS_MARGIN:
+        return None  # _foil_rules refuses these lattices
+    return (
+        sphere_diameter * (rows - held_rows - 1),
+        "between the highest fixed ring and the lowest driven ring, 2 r_kf (n_kfh - driven_rows - fixed_rows - 1)",
+    )
+
+
+def _drive_rules(spec: StudySpec) -> list[Finding]:
+    """The drive amplitude A must be below half the free height h the top's stroke compresses.
+
+    At the bottom of each stroke the free part of the envelope is h - A high; A >= h would push the driven
+    rings (the top plate) through the fixed ones (the bottom plate), and past A = h / 2 the free foil or
+    granular column would be squeezed to less than half its height, a 50 % strain no foil net or packing of
+    stiff granules takes. Physical VPP drives are a few per cent of the height (the shipped studies: 2 %).
+    """
+    measured = free_height(spec)
+    if measured is None:
+        return []
+    height, how = measured
+    amplitude = spec.excitation.amplitude
+    limit = MAX_AMPLITUDE_FRACTION * height
+    if amplitude < limit:
+        return []
+    related = [("geometry", "envelope_height"), ("geometry", "foil_sphere_radius")]
+    if spec.geometry.envelope == "foil":
+        related += [("excitation", "driven_rows"), ("excitation", "fixed_rows")]
+    return [
+        _error(
+            ("excitation", "amplitude"),
+            amplitude,
+            f"the drive moves the top by +-A, and the free height it compresses, measured {how}, is "
+            f"{height:g} m; A must be less than half of it ({limit:g} m), so that at the bottom of each stroke "
+            f"the free part keeps at least half its height (A >= {height:g} m would push the driven top through "
+            "the fixed bottom).",
+            f"Use an excitation.amplitude below {limit:g} m (the shipped studies drive 2 % of the envelope "
+            "height), or make the envelope taller.",
+            related=tuple(related),
+        )
+    ]
+
+
+def _material_rules(spec: StudySpec) -> list[Finding]:
+    """Material parameters outside the range of the contact law that uses them.
+
+    The fields' own bounds cover what every law needs (E > 0, density > 0, friction angle in [0, 90 deg),
+    0 < nu <= 1 as Yade's k_s/k_n ratio of the linear law). The Hertz-Mindlin law takes nu as a true Poisson
+    ratio (E* = E / (1 - nu^2), G = E / (2 (1 + nu))), which an isotropic elastic solid has in (-1, 0.5]; it acts
+    on every sphere-sphere contact, so on the foil spheres' material as well when the envelope is a foil net.
+    """
+    if spec.granules.contact_law != "hertz-mindlin":
+        return []
+    materials = [("granules", spec.granules.poisson_ratio)]
+    if spec.geometry.envelope == "foil":
+        materials.append(("foil", spec.foil.poisson_ratio))
+    findings = []
+    for section, ratio in materials:
+        if ratio > HERTZ_MAX_POISSON_RATIO:
+            findings.append(
+                _error(
+                    (section, "poisson_ratio"),
+                    ratio,
+                    "with granules.contact_law 'hertz-mindlin' it is a true Poisson ratio "
+                    "(E* = E / (1 - nu^2), G = E / (2 (1 + nu))), which for an isotropic elastic solid lies in "
+                    f"(-1, {HERTZ_MAX_POISSON_RATIO:g}]; at 1 the contact stiffness is infinite. Above "
+                    f"{HERTZ_MAX_POISSON_RATIO:g} it is only meaningful as the k_s/k_n ratio of the linear law.",
+                    f"Use a {section}.poisson_ratio of at most {HERTZ_MAX_POISSON_RATIO:g} (Table 1: 0.25), or "
+                    "granules.contact_law: linear.",
+                    related=(("granules", "contact_law"),),
+                )
+            )
+    return findings
+
+
+@functools.cache
+def _options_root(model: type[BaseModel]) -> type[BaseModel]:
+    """A model ``{backend: {options: <model>}}``, so pydantic errors on options carry their study paths."""
+    section = create_model(f"_{model.__name__}Section", options=(model, ...))
+    return create_model(f"_{model.__name__}Root", backend=(section, ...))
+
+
+def backend_option_problems(name: str, options: dict[str, Any]) -> list[SpecProblem]:
+    """What is wrong with ``options`` as the options of backend ``name`` (at paths ``backend.options.*``).
+
+    Empty when they are valid or when ``name`` is no backend (that is a problem of ``backend.name``).
+    Validation is strict, as for the rest of a study file: a quoted number is not a number.
+    """
+    # The option models are pydantic only (no numpy, no engine); imported here to keep the spec's import light.
+    from vppsim.engine.options import options_model
+
+    model = options_model(name)
+    if model is None:
+        return []
+    root = _options_root(model)
+    data = {"backend": {"options": options}}
+    try:
+        root.model_validate(data, strict=True)
+    except ValidationError as error:
+        problems = problems_from_validation_error(error, data, root)
+        return [
+            dataclasses.replace(problem, rule=f"'{problem.path[-1]}' is not an option of backend '{name}'")
+            if problem.at_key and len(problem.path) == 3 and problem.path[-1] not in model.model_fields
+            else problem
+            for problem in problems
+        ]
+    return []
+
+
+def _backend_rules(spec: StudySpec) -> list[Finding]:
+    """backend.name must name a backend, and backend.options must be that backend's options."""
+    from vppsim.engine.options import backend_names
+
+    name, known = spec.backend.name, backend_names()
+    if name not in known:
+        suggestion = closest_key(name, known)
+        advice = f"Did you mean '{suggestion}'? " if suggestion else ""
+        return [
+            _error(
+                ("backend", "name"),
+                name,
+                f"there is no backend '{name}'; the backends are {', '.join(repr(each) for each in known)}.",
+                f"{advice}Set backend.name to one of them ('vppsim backends' says which are usable here).",
+            )
+        ]
+    return [Finding("error", problem) for problem in backend_option_problems(name, spec.backend.options)]
+
+
 def _set_at(data: dict, path: tuple, value: Any) -> None:
     node = data
     for segment in path[:-1]:
@@ -320,7 +470,11 @@ def _sweep_value_rules(
 
 def check_rules(spec: StudySpec) -> list[Finding]:
     """Every cross-field finding for ``spec`` (fields already valid on their own), errors and warnings."""
-    findings = [*_granule_rules(spec), *_foil_rules(spec), *_stage_rules(spec)]
+    findings = [*_granule_rules(spec), *_foil_rules(spec)]
+    # The drive is judged against the free height of a geometry that is valid itself.
+    if all(finding.severity != "error" for finding in findings):
+        findings += _drive_rules(spec)
+    findings += [*_material_rules(spec), *_stage_rules(spec), *_backend_rules(spec)]
     # Sweep values are checked on variants of the base study, which only makes sense once the base is valid.
     base_valid = all(finding.severity != "error" for finding in findings)
     return [*findings, *_sweep_rules(spec, check_values=base_valid)]

@@ -208,7 +208,13 @@ class BackendSpec(_Section):
     """Which engine runs the study."""
 
     name: str = Field("numba", description="Engine backend: 'numba' (built in) or 'yade'.")
-    options: dict[str, Any] = Field(default_factory=dict, description="Backend-specific options.")
+    options: dict[str, Any] = Field(
+        default_factory=dict,
+        description=(
+            "Options of the named backend, checked against its model in vppsim.engine.options: numba: "
+            "parallel_threshold; yade: threads, timeout, executable, keep_workdir."
+        ),
+    )
 
 
 class SweepAxis(_Section):
