@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from vppsim.accuracy import accuracy_study, build_ladder, spec_with
 from vppsim.accuracy.command import accuracy
-from vppsim.accuracy.rate import inertial_number, shear_rate
+from vppsim.analysis.inertia import inertial_number, shear_rate
 from vppsim.errors import UserError
 from vppsim.scene.build import derived_quantities
 from vppsim.spec.load import load_spec
@@ -78,6 +78,20 @@ def test_inertial_number_of_the_quick_study():
     assert inertial_number(spec) == pytest.approx(6.649e-3, rel=1e-3)
     assert inertial_number(spec, with_mass_scaling=False) == pytest.approx(6.649e-4, rel=1e-3)
     assert inertial_number(spec_with(spec, {"numerics.time_scaling": 2.0})) == pytest.approx(2 * 6.649e-3, rel=1e-3)
+
+
+def test_the_rate_study_uses_the_one_inertial_number():
+    """accuracy.rate has no inertial number of its own: without an underpressure it is the gravity one (not NaN),
+    and with nothing confining the granules +inf, as in the run's own attribute."""
+    import vppsim.accuracy.rate
+    import vppsim.analysis.inertia
+
+    assert vppsim.accuracy.rate.inertial_number is vppsim.analysis.inertia.inertial_number
+    spec = load_spec(QUICK_STUDY, ["loading.underpressure=0"])
+    assert math.isfinite(inertial_number(spec)) and inertial_number(spec) > 0
+    assert inertial_number(spec, with_mass_scaling=False) == pytest.approx(inertial_number(spec), rel=1e-12)
+    floating = spec_with(spec, {"stages.fill.gravity_in_drive": False})
+    assert inertial_number(floating) == inertial_number(floating, with_mass_scaling=False) == math.inf
 
 
 @pytest.fixture(scope="module")

@@ -101,8 +101,9 @@ def plot_cost_frontier(table: AccuracyTable, path: Path | str) -> Path:
 def plot_rate_dependence(points, path: Path | str, *, study: str = "") -> Path:
     """Write E_d per cycle [mJ] (± cycle-to-cycle std) against the inertial number I (log x) to ``path``,
     each point labelled with its drive frequency; the quasi-static bound I = 1e-3 is dashed.
-    ``points``: :class:`vppsim.accuracy.rate.RatePoint` sequence."""
-    done = [point for point in points if point.completed]
+    ``points``: :class:`vppsim.accuracy.rate.RatePoint` sequence. A point with I = inf (nothing confines the
+    granules) has no place on the log axis and is left out."""
+    done = [point for point in points if point.completed and math.isfinite(point.inertial_number)]
     figure, axes = _new_figure()
     axes.errorbar(
         [point.inertial_number for point in done],

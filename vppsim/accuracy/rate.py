@@ -1,46 +1,26 @@
 """Rate dependence: dissipated energy per cycle against drive frequency, with the inertial number.
 
 Friction loops are nearly rate-independent in experiments; a DEM drive that is too fast (or particles
-made too heavy by mass scaling) adds inertia. The inertial number measures how far from quasi-static a
-shear is (GDR MiDi 2004):
-
-    I = γ̇ d √(ρ / p),   γ̇ = 2π f A / h,
-
-with f the drive frequency [Hz] (time scaling applied), A the amplitude [m], h the envelope height [m]
-(the sheared column), d = 2 r_kg the granule diameter [m], ρ the granule density the integrator sees
-(ρ × mass scaling) [kg/m³] and p the underpressure [Pa], which sets the confining stress. I < 1e-3 is the
-quasi-static regime; I ≳ 1e-2 is dense-inertial.
+made too heavy by mass scaling) adds inertia. The inertial number I = γ̇ d √(ρ / p) measures how far from
+quasi-static a shear is (GDR MiDi 2004); it is :func:`vppsim.analysis.inertia.inertial_number` (γ̇ = 2π f A / h
+with the time scaling applied, ρ with or without the mass scaling, p the underpressure or, without one, the
+gravity pressure; +inf when nothing confines the granules). I < 1e-3 is the quasi-static regime; I ≳ 1e-2 is
+dense-inertial.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from pathlib import Path
 
 from vppsim.accuracy.study import measure_run, spec_with
+from vppsim.analysis.inertia import inertial_number
 from vppsim.pipeline import run_study
 from vppsim.spec.study import StudySpec
 
 #: Frequencies [Hz] of the default sweep on the quick study (20 Hz is the study's own).
 DEFAULT_FREQUENCIES: tuple[float, ...] = (5.0, 10.0, 20.0, 40.0, 80.0)
-
-
-def shear_rate(spec: StudySpec) -> float:
-    """Peak shear rate γ̇ = 2π f A / h [1/s] of the drive of ``spec`` (time scaling applied)."""
-    frequency = spec.excitation.frequency * spec.numerics.time_scaling
-    return 2.0 * math.pi * frequency * spec.excitation.amplitude / spec.geometry.envelope_height
-
-
-def inertial_number(spec: StudySpec, *, with_mass_scaling: bool = True) -> float:
-    """I = γ̇ d √(ρ/p) of ``spec`` (dimensionless); ρ includes the mass scaling unless ``with_mass_scaling``
-    is False (then it is the physical granule density). NaN without an underpressure."""
-    pressure = spec.loading.underpressure
-    if pressure <= 0.0:
-        return math.nan
-    density = spec.granules.density * (spec.numerics.mass_scaling if with_mass_scaling else 1.0)
-    return shear_rate(spec) * 2.0 * spec.granules.radius * math.sqrt(density / pressure)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,11 +11,21 @@ Quantities of the spec (SI):
 * γ̇ = 2π f A / s_h: the peak shear rate of the drive, amplitude A over the damper height, f with the time
   scaling applied (excitation.frequency × numerics.time_scaling);
 * d = 2 r_kg, the granule diameter;
-* ρ = granules.density × numerics.mass_scaling, the density the engine integrates;
+* ρ = granules.density × numerics.mass_scaling, the density the engine integrates (the physical granule density
+  with ``with_mass_scaling=False``);
 * p = loading.underpressure when it is positive (the foil presses the granules together); otherwise the
   gravity pressure at mid-height of a granular column of solid fraction GRAVITY_SOLID_FRACTION,
   p_g = φ ρ g s_h / 2 with g = stages.fill.gravity when gravity stays on in the drive. Since the weight also
   carries the mass scaling, I at p ≤ 0 does not depend on it.
+
+Nothing confining the granules (p = 0: no underpressure and no gravity in the drive) gives I = +inf, not NaN:
+the spec always has γ̇ > 0 (amplitude and frequency are positive), so I = γ̇ d √(ρ/p) grows without bound as
+p → 0 — unconfined grains never rearrange under a pressure, they fly apart, the collisional (gas-like) limit. The
+number is then still an answer to "is this quasi-static?" (``I < 1e-3`` is False, ``I > 0.1`` is True), where
+NaN would make every such comparison False.
+
+This is the one definition: the run's ``inertial_number`` attribute (vppsim.pipeline) and the rate-dependence
+study (vppsim.accuracy.rate) both use it.
 """
 
 from __future__ import annotations
@@ -28,8 +38,13 @@ from vppsim.spec.study import StudySpec
 GRAVITY_SOLID_FRACTION = 0.6
 
 
-def confining_pressure(spec: StudySpec) -> float:
-    """p [Pa] of the inertial number: the underpressure when > 0, else the mid-height gravity pressure.
+def _density(spec: StudySpec, with_mass_scaling: bool) -> float:
+    return spec.granules.density * (spec.numerics.mass_scaling if with_mass_scaling else 1.0)
+
+
+def confining_pressure(spec: StudySpec, *, with_mass_scaling: bool = True) -> float:
+    """p [Pa] of the inertial number: the underpressure when > 0, else the mid-height gravity pressure (of the
+    granules' weight with, or with ``with_mass_scaling=False`` without, the mass scaling).
 
     Returns 0 when the underpressure is ≤ 0 and there is no gravity in the drive (nothing confines the grains).
     """
@@ -38,7 +53,7 @@ def confining_pressure(spec: StudySpec) -> float:
     fill = spec.stages.fill
     if not fill.gravity_in_drive or fill.gravity <= 0.0:
         return 0.0
-    density = spec.granules.density * spec.numerics.mass_scaling
+    density = _density(spec, with_mass_scaling)
     return GRAVITY_SOLID_FRACTION * density * fill.gravity * spec.geometry.envelope_height / 2.0
 
 
@@ -48,11 +63,14 @@ def shear_rate(spec: StudySpec) -> float:
     return 2.0 * math.pi * frequency * spec.excitation.amplitude / spec.geometry.envelope_height
 
 
-def inertial_number(spec: StudySpec) -> float:
-    """I = γ̇ d √(ρ/p) of the oscillation stage (dimensionless); ``inf`` when nothing confines the granules."""
-    pressure = confining_pressure(spec)
+def inertial_number(spec: StudySpec, *, with_mass_scaling: bool = True) -> float:
+    """I = γ̇ d √(ρ/p) of the oscillation stage (dimensionless); ρ includes the mass scaling unless
+    ``with_mass_scaling`` is False (then it is the physical granule density, in p's gravity pressure too).
+
+    ``inf`` when nothing confines the granules (p = 0; see the module docstring for why not NaN).
+    """
+    pressure = confining_pressure(spec, with_mass_scaling=with_mass_scaling)
     if pressure <= 0.0:
         return math.inf
-    density = spec.granules.density * spec.numerics.mass_scaling
     diameter = 2.0 * spec.granules.radius
-    return shear_rate(spec) * diameter * math.sqrt(density / pressure)
+    return shear_rate(spec) * diameter * math.sqrt(_density(spec, with_mass_scaling) / pressure)
