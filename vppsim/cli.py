@@ -259,15 +259,28 @@ def list_results(
     root: Annotated[Path, typer.Argument(help="Results directory to list.")] = Path("results"),
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
-    """List runs with their status, the parameters that differ between them, and key metrics."""
+    """List runs with their status, the parameters that differ between them, and the loop metrics run.nc stores."""
+    from rich.console import Console
+
     from vppsim.analysis import list_runs
-    from vppsim.analysis.catalog import format_run_table
+    from vppsim.sweep.tables import run_table, run_totals
 
     listings = list_runs(root)
     if as_json:
         typer.echo(json.dumps([item.as_dict() for item in listings], indent=2, default=_json_ready))
         return
-    typer.echo(format_run_table(listings), nl=False)
+    if not listings:
+        typer.echo("no runs found")
+        return
+    table = run_table(listings)
+    console = Console(soft_wrap=False)
+    widths = console.measure(table, options=console.options.update_width(10_000))
+    # Never narrower than the table's minimum (rich would cut numbers and run ids with '…' to fit); into a file or
+    # a pipe, the whole table on one line per run, not squeezed to the 80 columns rich assumes there.
+    width = max(console.width, widths.minimum if console.is_terminal else widths.maximum)
+    console = Console(soft_wrap=False, width=width)
+    console.print(table)
+    console.print(run_totals(listings), markup=False, highlight=False)
 
 
 @app.command()

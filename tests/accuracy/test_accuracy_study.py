@@ -13,10 +13,12 @@ from typer.testing import CliRunner
 
 from vppsim.accuracy import accuracy_study, build_ladder, spec_with
 from vppsim.accuracy.command import accuracy
+from vppsim.accuracy.study import measure_run
 from vppsim.analysis.inertia import inertial_number, shear_rate
 from vppsim.errors import UserError
 from vppsim.scene.build import derived_quantities
 from vppsim.spec.load import load_spec
+from vppsim.store.runs import RunWriter
 
 QUICK_STUDY = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
 
@@ -92,6 +94,20 @@ def test_the_rate_study_uses_the_one_inertial_number():
     assert inertial_number(spec, with_mass_scaling=False) == pytest.approx(inertial_number(spec), rel=1e-12)
     floating = spec_with(spec, {"stages.fill.gravity_in_drive": False})
     assert inertial_number(floating) == inertial_number(floating, with_mass_scaling=False) == math.inf
+
+
+def test_a_rung_is_measured_from_the_metrics_its_run_nc_stores(synthetic, tmp_path):
+    """E_d halved in run.nc only: measure_run reports the stored value, not one recomputed from the histories."""
+    writer = RunWriter.create(tmp_path, "demo", spec_yaml="name: demo\n", spec_hash="h", seed=1,
+                              backend="synthetic", engine_version="t")
+    writer.finish(synthetic.synthetic_run_result(60e3), enrich=synthetic.store_metrics)
+    before = measure_run(writer.directory)
+    synthetic.scale_stored_metric(writer.run_path, "dissipated_energy", 0.5)
+    after = measure_run(writer.directory)
+    assert before["completed"] and before["steady_cycles"] > 0 and before["dissipated_energy"] > 0
+    assert after["dissipated_energy"] == pytest.approx(0.5 * before["dissipated_energy"], rel=1e-12)
+    assert after["dissipated_energy_std"] == pytest.approx(0.5 * before["dissipated_energy_std"], rel=1e-12)
+    assert after["peak_force"] == before["peak_force"]
 
 
 @pytest.fixture(scope="module")

@@ -89,7 +89,11 @@ def test_ls_lists_the_run_done_with_its_stored_energy(real_runs, reported_run):
         real_runs.stored_steady_means(directory)["dissipated_energy"], rel=1e-9
     )
     table = vppsim(real_runs, "ls", str(directory.parents[1]))
-    assert table.returncode == 0 and f"done   quick  {directory.name[:8]}" in table.stdout, table.stdout
+    assert table.returncode == 0, table.stderr
+    (row,) = [line.split() for line in table.stdout.splitlines() if line.startswith("done")]
+    assert row[:3] == ["done", "quick", directory.name[:8]], table.stdout
+    energy_mj = real_runs.stored_steady_means(directory)["dissipated_energy"] * 1e3
+    assert float(row[5]) == float(f"{energy_mj:.4g}"), table.stdout  # the E_d [mJ] column
 
 
 def test_report_command_writes_the_stored_numbers(real_runs, reported_run, tmp_path):

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from vppsim.report import ReportInputError, make_report
+from vppsim.report import ReportInputError, collect_run_files, load_run, make_report
 from vppsim.store.runs import RunWriter
 
 UNDERPRESSURES = (20e3, 40e3, 60e3)
@@ -16,11 +16,12 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def write_runs(root, synthetic, underpressures=UNDERPRESSURES):
+    """Synthetic runs finished as `vppsim run` finishes them (their per-cycle metrics stored in run.nc)."""
     directories = []
     for underpressure in underpressures:
         writer = RunWriter.create(root, "demo", spec_yaml=f"loading:\n  underpressure: {underpressure}\n",
                                   spec_hash=f"h{underpressure}", seed=1, backend="synthetic", engine_version="t")
-        writer.finish(synthetic.synthetic_run_result(underpressure))
+        writer.finish(synthetic.synthetic_run_result(underpressure), enrich=synthetic.store_metrics)
         directories.append(writer.directory)
     return directories
 
@@ -63,6 +64,28 @@ def test_metrics_csv_has_one_row_per_run_with_growing_dissipation(report):
     assert energies == sorted(energies) and energies[0] > 0
     with open(report.parent / "cycle_metrics.csv", newline="") as handle:
         assert len(list(csv.DictReader(handle))) == 3 * 8
+
+
+def test_report_shows_the_metrics_run_nc_stores(tmp_path, synthetic):
+    """E_d tripled in run.nc only (the histories untouched): metrics.csv and cycle_metrics.csv carry the stored
+    values, so the report did not recompute them."""
+    (directory,) = write_runs(tmp_path / "results", synthetic, (60e3,))
+    before = load_run(directory / "run.nc").metrics["dissipated_energy"].values
+    synthetic.scale_stored_metric(directory / "run.nc", "dissipated_energy", 3.0)
+    make_report([directory], tmp_path / "report")
+    with open(tmp_path / "report" / "cycle_metrics.csv", newline="") as handle:
+        energies = [float(row["dissipated_energy [J]"]) for row in csv.DictReader(handle)]
+    assert energies == pytest.approx(3.0 * before, rel=1e-12)
+    with open(tmp_path / "report" / "metrics.csv", newline="") as handle:
+        (row,) = list(csv.DictReader(handle))
+    steady = load_run(directory / "run.nc").metrics["steady"].values.astype(bool)
+    assert float(row["dissipated_energy_mean [J]"]) == pytest.approx(3.0 * before[steady].mean(), rel=1e-12)
+
+
+def test_a_run_directory_is_searched_for_its_run_nc_and_a_file_taken_as_it_is(tmp_path, synthetic):
+    directories = write_runs(tmp_path / "results", synthetic, (20e3, 60e3))
+    assert collect_run_files([tmp_path / "results"]) == [directory.resolve() / "run.nc" for directory in directories]
+    assert collect_run_files([directories[1], directories[1] / "run.nc"]) == [directories[1].resolve() / "run.nc"]
 
 
 def test_report_on_one_partial_run(tmp_path, synthetic):

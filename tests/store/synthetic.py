@@ -176,3 +176,26 @@ def with_snapshots(result: RunResult, snapshots: list[Snapshot]) -> RunResult:
     """``result`` carrying ``snapshots`` (what a backend returns with output.snapshot_frames > 0)."""
     result.snapshots = list(snapshots)
     return result
+
+
+def store_metrics(dataset):
+    """The ``enrich`` of RunWriter.finish that ``vppsim run`` uses (vppsim.pipeline): the per-cycle metrics
+    stored in run.nc, or the reason they are not."""
+    from vppsim.pipeline import _with_cycle_metrics
+
+    return _with_cycle_metrics(dataset)
+
+
+def scale_stored_metric(run_path, name: str, factor: float) -> None:
+    """Multiply the per-cycle metric ``name`` stored in the run.nc at ``run_path`` by ``factor`` (and nothing else),
+    so a test can tell a reader that takes the stored metrics from one that recomputes them from the histories."""
+    import xarray as xr
+
+    from vppsim.store.runs import write_netcdf_atomic
+
+    with xr.open_dataset(run_path) as stored:
+        dataset = stored.load()
+    assert "cycle" in dataset.dims, f"{run_path} stores no per-cycle metrics"
+    dataset[name] = dataset[name] * factor
+    dataset[name].attrs = stored[name].attrs
+    write_netcdf_atomic(dataset, run_path)

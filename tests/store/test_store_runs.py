@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from vppsim.store.catalog import find_run_directories, scan_runs, spec_differences
+from vppsim.store.catalog import find_run_directories, find_run_files, read_run, scan_runs, spec_differences
 from vppsim.store.dataset import result_to_dataset
 from vppsim.store.runs import (
     DONE_MARKER,
@@ -180,6 +180,25 @@ def test_catalog_finds_runs_and_their_differing_parameters(synthetic, tmp_path):
     differences = spec_differences([entry.spec for entry in entries])
     assert sorted(difference["loading.underpressure"] for difference in differences) == [20e3, 60e3]
     assert all(set(difference) == {"loading.underpressure"} for difference in differences)
+
+
+def test_catalog_finds_and_reads_the_run_files(synthetic, tmp_path):
+    """Only directories holding a run.nc give run files (a run that has written only its spec gives none); a run
+    is read whole from its directory or its file, and the file is closed again."""
+    finished = create_writer(tmp_path, spec_hash="finished")
+    finished.finish(synthetic.synthetic_run_result(20e3))
+    create_writer(tmp_path, spec_hash="just-started")  # spec.yaml and status.json, no run.nc yet
+    assert len(find_run_directories(tmp_path)) == 2
+    assert find_run_files(tmp_path) == [finished.run_path]
+    assert find_run_files(finished.run_path) == find_run_files(finished.directory) == [finished.run_path]
+    assert find_run_files(tmp_path / "absent") == []
+    from_directory, from_file = read_run(finished.directory), read_run(finished.run_path)
+    xr.testing.assert_identical(from_directory, from_file)
+    assert from_directory["force"].values.size == synthetic.synthetic_run_result(20e3).time.size
+    finished.run_path.unlink()  # nothing holds the file open
+    assert from_directory["force"].values.size > 0
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        read_run(finished.directory)
 
 
 def test_spec_differences_report_missing_fields():

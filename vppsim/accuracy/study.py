@@ -27,15 +27,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import xarray as xr
 
 from vppsim.accuracy.ladders import Rung, axis_field, build_ladder
-from vppsim.analysis.loops import LoopDataError, cycle_metrics, steady_cycle_mask
+from vppsim.analysis.loops import LoopDataError, run_cycle_metrics, steady_cycle_mask
 from vppsim.errors import UserError
 from vppsim.pipeline import run_study
 from vppsim.spec.study import StudySpec
-
-RUN_FILE = "run.nc"
+from vppsim.store.catalog import read_run
 
 
 @dataclasses.dataclass(frozen=True)
@@ -211,9 +209,10 @@ def spec_with(spec: StudySpec, overrides: dict[str, Any]) -> StudySpec:
 
 
 def measure_run(directory: Path) -> dict[str, Any]:
-    """Wall time, cost and steady-cycle means/stds of the run in ``directory``."""
-    with xr.open_dataset(directory / RUN_FILE) as dataset:
-        dataset.load()
+    """Wall time, cost and steady-cycle means/stds of the run in ``directory``, from the loop metrics its run.nc
+    stores (computed from the histories only for a run.nc of an older vppsim that stores none: see
+    :func:`~vppsim.analysis.loops.run_cycle_metrics`)."""
+    dataset = read_run(directory)
     attrs = dataset.attrs
     values: dict[str, Any] = {
         "wall_time": float(attrs.get("wall_time", math.nan)),
@@ -228,7 +227,7 @@ def measure_run(directory: Path) -> dict[str, Any]:
     if not values["completed"]:
         return values
     try:
-        metrics = cycle_metrics(dataset)
+        metrics = run_cycle_metrics(dataset)
     except LoopDataError as error:
         values["failure"] = f"no loop metrics: {error}"
         return values

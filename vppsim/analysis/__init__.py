@@ -1,6 +1,6 @@
 """vppsim.analysis: loop metrics of runs and measured loops (pure functions; no plotting, no numba)."""
 
-from vppsim.analysis.catalog import RunListing, format_run_table, list_runs, metrics_for_file, provenance
+from vppsim.analysis.catalog import RunListing, list_runs, metrics_for_file, provenance
 from vppsim.analysis.loops import (
     CYCLE_VARIABLES,
     LoopDataError,
@@ -12,8 +12,10 @@ from vppsim.analysis.loops import (
     drive_underpressure,
     loop_area,
     metrics_from_csv,
+    run_cycle_metrics,
     steady_state_start,
     steady_state_statistics,
+    stored_cycle_metrics,
     summary,
     upward_zero_crossings,
 )
@@ -28,14 +30,15 @@ __all__ = [
     "cycle_metrics",
     "cycle_metrics_from_arrays",
     "drive_underpressure",
-    "format_run_table",
     "list_runs",
     "loop_area",
     "metrics_for_file",
     "metrics_from_csv",
     "provenance",
+    "run_cycle_metrics",
     "steady_state_start",
     "steady_state_statistics",
+    "stored_cycle_metrics",
     "summary",
     "upward_zero_crossings",
 ]

@@ -408,6 +408,51 @@ def add_cycle_metrics(dataset: xr.Dataset, **options: Any) -> xr.Dataset:
     return dataset.drop_vars(stale).merge(metrics, combine_attrs="override")
 
 
+#: The variables :func:`add_cycle_metrics` stores in a run.nc, on its ``cycle`` dimension.
+STORED_CYCLE_VARIABLES: tuple[str, ...] = (*CYCLE_VARIABLES, "steady")
+
+#: Attribute of a finished run.nc whose loop metrics could not be computed: "not computed: <why>"
+#: (written by :func:`vppsim.pipeline._with_cycle_metrics`).
+CYCLE_METRICS_ATTRIBUTE = "cycle_metrics"
+_NOT_COMPUTED = "not computed: "
+
+
+def stored_cycle_metrics(dataset: xr.Dataset) -> xr.Dataset | None:
+    """The per-cycle metrics a run dataset stores (every :data:`STORED_CYCLE_VARIABLES` on ``cycle``), without
+    the run's global attributes; None when it does not store all of them."""
+    if not all(name in dataset.data_vars and dataset[name].dims == ("cycle",) for name in STORED_CYCLE_VARIABLES):
+        return None
+    metrics = dataset[list(STORED_CYCLE_VARIABLES)]
+    metrics.attrs = {}
+    return metrics
+
+
+def run_cycle_metrics(dataset: xr.Dataset, *, frequency: float | None = None) -> xr.Dataset:
+    """The per-cycle loop metrics of a run dataset, as its run.nc stores them: ``vppsim run`` adds them to every
+    run it finishes (:func:`add_cycle_metrics`, in the same write as the histories), and the readers (``vppsim
+    ls``, ``vppsim metrics``, the report, the accuracy study) take them from there instead of recomputing them.
+
+    They are computed from the histories (:func:`cycle_metrics`) only where run.nc does not store them:
+
+    * a partial run.nc — the checkpoint of a running or killed run, or a run the runtime guard stopped: only a
+      completed run gets stored metrics, so these show the full cycles recorded so far;
+    * a run.nc written by an older vppsim, from before the metrics were stored (or without all of today's
+      :data:`STORED_CYCLE_VARIABLES`);
+    * when ``frequency`` [Hz] is given: the stored metrics are cut at the run's own drive frequency.
+
+    Raises :class:`LoopDataError` when there is no loop: for a finished run whose metrics could not be computed
+    when it was stored, with the reason run.nc keeps (attribute ``cycle_metrics``), without trying again.
+    """
+    if frequency is None:
+        stored = stored_cycle_metrics(dataset)
+        if stored is not None:
+            return stored
+        note = str(dataset.attrs.get(CYCLE_METRICS_ATTRIBUTE, ""))
+        if note.startswith(_NOT_COMPUTED):
+            raise LoopDataError(note[len(_NOT_COMPUTED) :])
+    return cycle_metrics(dataset, frequency=frequency)
+
+
 def steady_cycle_mask(metrics: xr.Dataset) -> np.ndarray:
     """Boolean (n_cycles,) mask of the steady cycles; without a steady state, the last
     ``minimum_steady_cycles`` cycles (or all when fewer) stand in for it."""

@@ -20,9 +20,9 @@ from vppsim.analysis.loops import (
     CYCLE_VARIABLES,
     STEADY_METRICS,
     LoopDataError,
-    cycle_metrics,
     drive_underpressure,
     oscillation_samples,
+    run_cycle_metrics,
     steady_cycle_mask,
     steady_state_statistics,
 )
@@ -35,6 +35,7 @@ from vppsim.report.figures import (
     hysteresis_loops,
     underpressure_trends,
 )
+from vppsim.store.catalog import find_run_files, read_run
 from vppsim.store.runs import RUN_FILE
 
 REPORT_FILE = "report.html"
@@ -78,7 +79,7 @@ def collect_run_files(paths: list[Path]) -> list[Path]:
     found: list[Path] = []
     for path in map(Path, paths):
         if path.is_dir():
-            matches = sorted(path.rglob(RUN_FILE))
+            matches = find_run_files(path)
             if not matches:
                 raise ReportInputError(f"No {RUN_FILE} below {path}; pass run.nc files or directories holding them.")
             found.extend(matches)
@@ -120,15 +121,16 @@ def run_underpressure(dataset: xr.Dataset) -> float:
 
 
 def load_run(path: Path) -> RunView:
-    """Read one run.nc into memory and compute its cycle metrics (None, with a note, when it has no full cycle)."""
-    with xr.open_dataset(path) as opened:
-        dataset = opened.load()
+    """Read one run.nc into memory with the cycle metrics it stores (None, with a note, when it has no full
+    cycle); computed from its histories only where run.nc stores none (a partial run.nc, or one of an older
+    vppsim: see :func:`~vppsim.analysis.loops.run_cycle_metrics`)."""
+    dataset = read_run(path)
     underpressure = run_underpressure(dataset)
     note = str(dataset.attrs.get("failure", ""))
     if int(dataset.attrs.get("completed", 0)) != 1:
         note = f"incomplete run{': ' + note if note else ''}"
     try:
-        metrics = cycle_metrics(dataset)
+        metrics = run_cycle_metrics(dataset)
     except LoopDataError as error:
         metrics = None
         note = f"{note}; {error}" if note else str(error)

@@ -1,6 +1,9 @@
-"""Finding run directories under a results tree and telling their specs apart (the store half of ``vppsim ls``).
+"""Finding runs under a results tree and reading their files: the one place that walks run directories.
 
-:func:`vppsim.analysis.catalog.list_runs` adds the loop metrics; this module reads only spec and status files.
+``vppsim ls`` (:func:`vppsim.analysis.catalog.list_runs`), ``vppsim status`` (:mod:`vppsim.sweep.status`),
+``vppsim report`` (:func:`vppsim.report.build.collect_run_files`), ``vppsim metrics`` and the accuracy study find
+and open runs through here; what they compute from a run.nc (its stored loop metrics) is done in
+:mod:`vppsim.analysis`, which touches no file of a run itself.
 """
 
 from __future__ import annotations
@@ -9,6 +12,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
+import xarray as xr
 from ruamel.yaml import YAML, YAMLError
 
 from vppsim.store.runs import DEFAULT_STALE_AFTER, RUN_FILE, SPEC_FILE, STATUS_FILE, RunState, read_status, run_state
@@ -45,6 +49,33 @@ def find_run_directories(root: Path | str) -> list[Path]:
         return []
     candidates = {marker.parent for name in _RUN_DIRECTORY_FILES for marker in root.rglob(name)}
     return sorted(path for path in candidates if _is_run_directory(path))
+
+
+def find_run_files(path: Path | str) -> list[Path]:
+    """The run.nc files at or below ``path`` (a run.nc, a run directory, a study directory or a results root),
+    sorted; [] when there is none."""
+    path = Path(path)
+    if path.is_file():
+        return [path]
+    files = (directory / RUN_FILE for directory in find_run_directories(path))
+    return [file for file in files if file.is_file()]
+
+
+def run_file(path: Path | str) -> Path:
+    """The run.nc of ``path``: the file itself, or the run.nc in a run directory (which may not exist)."""
+    path = Path(path)
+    return path / RUN_FILE if path.is_dir() else path
+
+
+def read_run(path: Path | str) -> xr.Dataset:
+    """The run dataset of a run directory or a run.nc file, read whole into memory (the file is closed again, so a
+    running run can rewrite it). Raises FileNotFoundError when there is no such file, and OSError or ValueError
+    (from the netCDF reader) when it is not a readable netCDF file."""
+    path = run_file(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} does not exist (expected a run.nc or a run directory holding one).")
+    with xr.open_dataset(path) as dataset:
+        return dataset.load()
 
 
 def read_spec(directory: Path | str) -> dict[str, Any]:
