@@ -25,7 +25,9 @@ import time
 
 import numpy as np
 
-from vppsim.engine.numba.backend import StageRunner
+from vppsim.engine import driver
+from vppsim.engine.backend import scene_geometry
+from vppsim.engine.numba.backend import NumbaBackend
 from vppsim.scene.build import build_protocol, build_scene
 from vppsim.scene.scene import Motion
 from vppsim.spec.study import StudySpec
@@ -96,11 +98,12 @@ def inflate(spec: StudySpec) -> InflationResult:
     """Run the pressurise stage of the foil-only ``spec`` and measure the radial displacements."""
     scene = build_scene(spec)
     assert scene.n_granules == 0 and not scene.effects.gravity
-    runner = StageRunner(scene, build_protocol(spec), None, None, {})
+    protocol = build_protocol(spec)
+    port = NumbaBackend().port(scene, protocol)
     start = time.perf_counter()
-    runner._pressurise()
+    driver.ProtocolRun(port, dataclasses.asdict(protocol), scene_geometry(scene)).run(until="pressurise")
     wall_time = time.perf_counter() - start
-    simulation = runner.sim
+    simulation = port.sim
     lattice = scene.lattice
     n_foil = scene.n_foil
     before = scene.positions[:n_foil]

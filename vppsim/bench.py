@@ -134,21 +134,26 @@ def _effect_costs(scene: Scene, steps: int, repeats: int) -> list[BenchEntry]:
 
 def bench_study(name: str, study: Path, overrides: list[str], threads: int, steps: int | None) -> list[BenchEntry]:
     """Per-stage rates of a study's protocol (``steps`` None: the whole protocol; else the first fill steps)."""
-    from vppsim.engine.numba.backend import StageRunner
+    from vppsim.engine import driver
+    from vppsim.engine.backend import scene_geometry
+    from vppsim.engine.numba.backend import NumbaBackend
     from vppsim.scene.build import build_protocol, build_scene
     from vppsim.spec.load import load_spec
 
     spec = load_spec(study, [*overrides, f"numerics.threads={threads}"])
     scene, protocol = build_scene(spec), build_protocol(spec)
-    runner = StageRunner(scene, protocol, None, None, {})
+    port = NumbaBackend().port(scene, protocol)
+    run = driver.ProtocolRun(port, dataclasses.asdict(protocol), scene_geometry(scene))
     if steps is not None:
-        runner.start_fill()
-        wall = _time_steps(runner.sim, steps)
+        driver.FillStage().begin(run)  # the fill stage's effects and loads, as the driver sets them
+        wall = _time_steps(port.sim, steps)
         return [
             BenchEntry(name, "numba", threads, scene.n_particles, steps, wall, steps * scene.n_particles / wall, "fill")
         ]
-    result = runner.run()
-    after_fill = runner.sim.bodies.radius.shape[0]
+    start = time.perf_counter()
+    completed, failure = run.run()
+    result = port.result(run, start, completed=completed, failure=failure)
+    after_fill = port.particle_count()
     entries = []
     for stage in result.stages:
         if stage.steps == 0:

@@ -175,12 +175,16 @@ def run(
         str | None, typer.Option("--backend", help="Backend to use instead of the study's backend.name.")
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Run again even if this exact run is finished.")] = False,
+    restart: Annotated[
+        bool, typer.Option("--restart", help="Start a killed run from zero instead of resuming its checkpoint.")
+    ] = False,
     report: Annotated[bool, typer.Option("--report/--no-report", help="Write the run's report next to it.")] = False,
     progress: Annotated[bool, typer.Option("--progress/--no-progress", help="Show a progress bar per stage.")] = True,
 ) -> None:
     """Run a study through all stages (fill, pressurise, oscillate) and store run.nc with its metrics.
 
-    An identical request (same effective spec, backend and engine version) reuses the finished run; a run
+    An identical request (same effective spec, backend and engine version) reuses the finished run; a killed
+    run resumes from its last restart checkpoint (run.log says from where; --restart starts from zero); a run
     stopped by the runtime guard keeps its partial run.nc (marked incomplete) and exits with code 3.
     """
     from vppsim.pipeline import run_study
@@ -190,10 +194,14 @@ def run(
     spec = load_spec(study, overrides or ())
     if progress:
         with RichStageProgress() as bar:
-            outcome = run_study(spec, results_root=out, backend_name=backend, force=force, progress=bar)
+            outcome = run_study(
+                spec, results_root=out, backend_name=backend, force=force, restart=restart, progress=bar
+            )
     else:
-        outcome = run_study(spec, results_root=out, backend_name=backend, force=force)
+        outcome = run_study(spec, results_root=out, backend_name=backend, force=force, restart=restart)
     state = "reused finished run" if outcome.reused else ("finished" if outcome.completed else "FAILED")
+    if outcome.resumed_from:
+        state += f" (resumed from {outcome.resumed_from})"
     typer.echo(f"{state}: {outcome.directory}")
     if not outcome.completed:
         typer.echo(f"error: {outcome.failure}", err=True)

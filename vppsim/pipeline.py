@@ -11,8 +11,7 @@ from vppsim import __version__
 from vppsim.analysis.inertia import inertial_number
 from vppsim.analysis.loops import LoopDataError, add_cycle_metrics
 from vppsim.engine.backend import StageProgress
-from vppsim.engine.registry import get_backend
-from vppsim.scene.build import build_protocol, build_scene
+from vppsim.preflight import preflight
 from vppsim.spec.load import dump_spec, spec_hash
 from vppsim.spec.study import StudySpec
 from vppsim.store.runs import RunWriter, find_finished_run, run_id
@@ -26,6 +25,7 @@ class RunOutcome:
     reused: bool
     completed: bool
     failure: str = ""
+    resumed_from: str = ""  # the restart checkpoint the run resumed from, "" when it started from zero
 
 
 def _with_cycle_metrics(dataset: xr.Dataset) -> xr.Dataset:
@@ -48,19 +48,20 @@ def run_study(
     results_root: Path | str = "results",
     backend_name: str | None = None,
     force: bool = False,
+    restart: bool = False,
     progress: StageProgress | None = None,
 ) -> RunOutcome:
-    """Run ``spec`` (or reuse its finished run) into ``results_root/<study>/<run-id>/``."""
+    """Run ``spec`` (or reuse its finished run) into ``results_root/<study>/<run-id>/``.
+
+    A killed run of the same spec is resumed from its last restart checkpoint; ``restart`` starts it from zero.
+    """
     if backend_name and backend_name != spec.backend.name:
         spec = spec.model_copy(update={"backend": spec.backend.model_copy(update={"name": backend_name, "options": {}})})
     identifier = run_identifier(spec)
     finished = find_finished_run(results_root, spec.name, identifier)
     if finished is not None and not force:
         return RunOutcome(finished, reused=True, completed=True)
-    backend = get_backend(spec.backend.name, spec.backend.options)
-    scene = build_scene(spec)
-    protocol = build_protocol(spec)
-    backend.capabilities().check(backend.name, scene.effects)
+    backend, scene, protocol = preflight(spec)
     with RunWriter.create(
         results_root,
         spec.name,
@@ -70,8 +71,14 @@ def run_study(
         backend=backend.name,
         engine_version=__version__,
         force=force,
+        restart=restart,
     ) as writer:
-        result = backend.run(scene, protocol, progress=progress, checkpoint=writer.checkpoint)
+        result = backend.run(
+            scene, protocol, progress=progress, checkpoint=writer.checkpoint, restart=writer.restart_directory
+        )
         result.attrs["inertial_number"] = inertial_number(spec)
         writer.finish(result, enrich=_with_cycle_metrics)
-    return RunOutcome(writer.directory, reused=False, completed=result.completed, failure=result.failure)
+    resumed = "" if writer.resumed_checkpoint is None else writer.resumed_checkpoint.name
+    return RunOutcome(
+        writer.directory, reused=False, completed=result.completed, failure=result.failure, resumed_from=resumed
+    )

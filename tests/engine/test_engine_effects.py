@@ -180,15 +180,15 @@ def test_scenes_differing_in_values_compile_once(scenes):
 
 _CACHE_PROBE = """
 import json
-from vppsim.engine.numba.backend import StageRunner
+from vppsim.engine.numba.backend import NumbaBackend
 from vppsim.engine.numba.step import build_advance
 from vppsim.scene.build import build_protocol, build_scene
 from vppsim.spec.load import load_spec
 
 spec = load_spec("studies/quick.yaml", ("granules.count=20",))
-runner = StageRunner(build_scene(spec), build_protocol(spec), None, None, {})
-runner.sim.advance(1)
-stats = build_advance(runner.sim.effects, runner.sim.parallel).stats
+sim = NumbaBackend().port(build_scene(spec), build_protocol(spec)).sim
+sim.advance(1)
+stats = build_advance(sim.effects, sim.parallel).stats
 print(json.dumps({"hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}))
 """
 

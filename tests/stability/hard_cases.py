@@ -2,13 +2,13 @@
 its half-time-step twin.
 
 A case is the quick study (studies/quick.yaml) shrunk for CI by :data:`REDUCED` plus the overrides that make
-it hard. It runs through the real engine stages (:class:`StageRunner` of the Numba backend) with two
-additions that only observe or branch, never change the physics:
+it hard. It runs through the real protocol driver on the Numba backend's port with two additions that only
+observe or branch, never change the physics:
 
-* :class:`OverlapRecorder` also keeps, per stage and contact class, the largest overlap relative to the
+* :class:`OverlapRun` also keeps, at every sample, per stage and contact class, the largest overlap relative to the
   radius its bound is stated in: the smaller granule of the contact for granule–granule and granule–wall
   contacts, the foil sphere for contacts with foil spheres (:data:`CONTACT_CLASSES`).
-* :func:`run_member` fills once, then forks the runner: the member goes on with its time step, the twin with
+* :func:`run_member` fills once, then forks the run: the member goes on with its time step, the twin with
   half of it, through pressurise and drive. Forking keeps the packing, so the pair differs by the integration
   error of the loop and by the chaos that any perturbation of the trajectory sets off.
 
@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -32,8 +33,9 @@ import numpy as np
 import xarray as xr
 
 from vppsim.analysis.loops import add_cycle_metrics
-from vppsim.engine.numba.backend import StageRunner
-from vppsim.engine.numba.recorder import HistoryRecorder
+from vppsim.engine import driver
+from vppsim.engine.backend import scene_geometry
+from vppsim.engine.numba.backend import NumbaBackend
 from vppsim.engine.result import RunResult
 from vppsim.scene.build import build_protocol, build_scene
 from vppsim.scene.scene import ParticleKind, Scene
@@ -148,12 +150,12 @@ def ensemble_size(case: HardCase, reduced: bool) -> int:
     return case.members if reduced or case.name == "reference" else 1
 
 
-class OverlapRecorder(HistoryRecorder):
-    """A HistoryRecorder that also keeps, per (stage, contact class), the largest overlap over the radius the
-    class's bound is stated in (:data:`CONTACT_CLASSES`)."""
+class OverlapRun(driver.ProtocolRun):
+    """A run of the protocol driver that also keeps, per (stage, contact class), the largest overlap over the
+    radius the class's bound is stated in (:data:`CONTACT_CLASSES`), at every sample."""
 
-    def __init__(self, simulation, attrs: dict) -> None:
-        super().__init__(simulation, attrs)
+    def __init__(self, port, protocol) -> None:
+        super().__init__(port, dataclasses.asdict(protocol), scene_geometry(port.scene))
         self.largest_overlap: dict[tuple[str, str], float] = {}
 
     def _keep(self, stage: str, contact_class: str, ratios: np.ndarray) -> None:
@@ -161,9 +163,9 @@ class OverlapRecorder(HistoryRecorder):
             key = (stage, contact_class)
             self.largest_overlap[key] = max(self.largest_overlap.get(key, 0.0), float(ratios.max()))
 
-    def sample(self, stage: str, underpressure: float) -> None:
-        super().sample(stage, underpressure)
-        sim = self.simulation
+    def sample(self, stage: str) -> None:
+        super().sample(stage)
+        sim = self.port.sim
         granule = sim.bodies.kind == ParticleKind.GRANULE
         radius = sim.bodies.radius
         if sim.effects.granular_contact and sim.pairs.other.size:
@@ -247,22 +249,29 @@ def _dataset(result: RunResult, spec: StudySpec) -> xr.Dataset:
     return add_cycle_metrics(dataset) if result.completed else dataset
 
 
-class _ForkingRunner(StageRunner):
-    """StageRunner with the stages of :meth:`StageRunner.run` split at the end of the fill."""
+class _ForkingRun:
+    """An :class:`OverlapRun` of a case, run to the end of the fill, that can be forked and finished."""
+
+    def __init__(self, spec: StudySpec) -> None:
+        self.scene, self.protocol = build_scene(spec), build_protocol(spec)
+        self.port = NumbaBackend().port(self.scene, self.protocol)
+        self.run = OverlapRun(self.port, self.protocol)
+        self.started = time.perf_counter()
 
     def start(self) -> None:
-        self.recorder = OverlapRecorder(self.sim, self.recorder.attrs)
-        filled = self.run_stages(("build", "fill"))
-        if filled.failure:
-            raise RuntimeError(f"the shared fill failed: {filled.failure}")
+        completed, failure = self.run.run(until="fill")
+        if failure:
+            raise RuntimeError(f"the shared fill failed: {failure}")
 
     def scale_time_step(self, factor: float) -> None:
-        self.time_step *= factor
-        self.sim.params = self.sim.params._replace(time_step=self.time_step)
-        self.recorder.attrs["time_step"] = self.time_step
+        port = self.port
+        port.time_step *= factor
+        port.sim.params = port.sim.params._replace(time_step=port.time_step)
+        port.attrs["time_step"] = port.time_step
 
     def finish(self) -> RunResult:
-        return self.run_stages(("pressurise", "oscillate"))
+        completed, failure = self.run.run()
+        return self.port.result(self.run, self.started, completed=completed, failure=failure)
 
 
 def case_spec(case: HardCase, *, reduced: bool = True, seed: int = 1, extra: tuple[str, ...] = ()) -> StudySpec:
@@ -295,15 +304,15 @@ def fill_impact_overlap(scene: Scene, gravity: float) -> float:
     return float(np.max(2.0 * speed * np.sqrt(mass / (young * radius)) / radius))
 
 
-def _finish(branch: _ForkingRunner, spec: StudySpec, heights: np.ndarray, fill_impact_bound: float) -> CaseRun:
+def _finish(branch: _ForkingRun, spec: StudySpec, heights: np.ndarray, fill_impact_bound: float) -> CaseRun:
     """Pressurise and drive ``branch`` (a filled runner of ``spec``) and pack its run."""
     result = branch.finish()
     return CaseRun(
         dataset=_dataset(result, spec),
-        largest_overlap=dict(branch.recorder.largest_overlap),
+        largest_overlap=dict(branch.run.largest_overlap),
         granule_radius=spec.granules.radius,
-        time_step=branch.time_step,
-        time_step_limit=branch.time_step_limit,
+        time_step=branch.port.time_step,
+        time_step_limit=branch.port.time_step_limit,
         granule_heights_after_fill=heights,
         fill_impact_bound=fill_impact_bound,
     )
@@ -311,13 +320,14 @@ def _finish(branch: _ForkingRunner, spec: StudySpec, heights: np.ndarray, fill_i
 
 def run_member(spec: StudySpec, label: str, step_factor: float = 1.0) -> Member:
     """Fill ``spec`` once, then run it with its time step × ``step_factor`` and its twin with half of that."""
-    runner = _ForkingRunner(build_scene(spec), build_protocol(spec), None, None, {})
+    runner = _ForkingRun(spec)
     impact = fill_impact_overlap(runner.scene, runner.protocol.gravity)
     runner.start()
     runner.scale_time_step(step_factor)
-    granules = runner.sim.bodies.kind == ParticleKind.GRANULE
+    bodies = runner.port.sim.bodies
+    granules = bodies.kind == ParticleKind.GRANULE
     bottom = min(plane.point[2] for plane in runner.scene.planes)
-    heights = runner.sim.bodies.position[granules, 2] - bottom
+    heights = bodies.position[granules, 2] - bottom
     twin = copy.deepcopy(runner)
     twin.scale_time_step(0.5)
     return Member(label, _finish(runner, spec, heights.copy(), impact), _finish(twin, spec, heights.copy(), impact))

@@ -110,12 +110,14 @@ def test_sigkill_leaves_earlier_runs_intact_and_a_readable_partial_that_a_rerun_
     rerun = subprocess.run(command, capture_output=True, text=True, env=real_runs.run_environment(),
                            cwd=real_runs.REPOSITORY, timeout=600)
     assert rerun.returncode == 0, rerun.stderr
-    assert rerun.stdout.splitlines()[0] == f"finished: {partial}"  # the same run id, run again (not reused)
+    # the same run id, resumed from the restart checkpoint the killed run left (not reused, not started anew)
+    assert rerun.stdout.splitlines()[0].startswith("finished (resumed from checkpoint-")
+    assert rerun.stdout.splitlines()[0].endswith(f": {partial}")
     assert run_state(partial) is RunState.DONE and (partial / DONE_MARKER).exists()
     with xr.open_dataset(partial / RUN_FILE) as dataset:
         assert dataset.attrs["completed"] == 1
         assert "dissipated_energy" in dataset  # the cycle metrics of the full run
         assert dataset.sizes["cycle"] >= 2
-    assert "previous attempt (stale) discarded" in (partial / LOG_FILE).read_text()
+    assert "resumed from its restart checkpoint" in (partial / LOG_FILE).read_text()
     assert [path.name for path in partial.glob(".*.tmp")] == []
     assert file_digests(earlier) == earlier_files

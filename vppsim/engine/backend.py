@@ -8,12 +8,16 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from pathlib import Path
 from typing import Protocol as TypingProtocol
 
+import numpy as np
+
+from vppsim.engine.driver import SceneGeometry
 from vppsim.engine.result import RunResult
 from vppsim.errors import UserError
 from vppsim.scene.protocol import Protocol
-from vppsim.scene.scene import EffectSet, Scene
+from vppsim.scene.scene import EffectSet, Scene, WallKind
 from vppsim.scene.timestep import critical_time_step
 
 
@@ -42,6 +46,19 @@ def choose_time_step(scene: Scene, protocol: Protocol) -> tuple[float, float]:
             f"to run anyway (the runtime guard will stop a diverging run)."
         )
     return step, limit
+
+
+def scene_geometry(scene: Scene) -> SceneGeometry:
+    """What the driver's observables need of ``scene`` (pressure centres, foil count, bottom plate, cylinder)."""
+    lattice = scene.lattice
+    bottoms = [p.point[2] for p in scene.planes if p.kind == WallKind.BOTTOM_PLATE]
+    return SceneGeometry(
+        centres=np.zeros(0, np.int64) if lattice is None else lattice.centres,
+        centre_neighbours=np.zeros((0, 4), np.int64) if lattice is None else lattice.centre_neighbours,
+        n_foil=scene.n_foil,
+        bottom=bottoms[0] if bottoms else None,
+        cylinder_radius=None if scene.cylinder is None else scene.cylinder.radius,
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,4 +110,8 @@ class Backend(TypingProtocol):
         *,
         progress: StageProgress | None = None,
         checkpoint: CheckpointSink | None = None,
-    ) -> RunResult: ...
+        restart: Path | None = None,
+    ) -> RunResult:
+        """Run the protocol; ``checkpoint`` receives partial results, ``restart`` (a directory) holds the restart
+        checkpoints: the run resumes from the newest one there, and writes new ones as it goes."""
+        ...

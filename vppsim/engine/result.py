@@ -7,12 +7,14 @@ from typing import Any
 
 import numpy as np
 
-#: Stage codes of the ``stage`` history (CF flag_values / flag_meanings in run.nc).
-STAGE_NAMES: tuple[str, ...] = ("build", "fill", "pressurise", "oscillate")
+from vppsim.engine.driver import BUILT_IN_STAGES, HISTORY_NAMES
+
+#: Stage codes of the ``stage`` history of the built-in stages (CF flag_values / flag_meanings in run.nc); a
+#: registered stage gets the next code (``RunResult.stage_names``).
+STAGE_NAMES: tuple[str, ...] = BUILT_IN_STAGES
 STAGE_CODES: dict[str, int] = {name: code for code, name in enumerate(STAGE_NAMES)}
 
-#: Scalar histories every backend records, name -> (units, long name). Names are a public interface of run.nc.
-HISTORY_VARIABLES: dict[str, tuple[str, str]] = {
+_UNITS_AND_LONG_NAMES: dict[str, tuple[str, str]] = {
     "displacement": ("m", "vertical displacement of the top plate from its position at the start of the drive"),
     "force": ("N", "reaction force of the damper on the drive (positive resists upward motion)"),
     "underpressure": ("Pa", "underpressure applied to the envelope"),
@@ -29,6 +31,10 @@ HISTORY_VARIABLES: dict[str, tuple[str, str]] = {
     "drive_work": ("J", "cumulative work done by the drive on the driven bodies"),
     "energy_residual": ("J", "work in minus stored and dissipated energy (ledger closure error)"),
 }
+
+#: Scalar histories every backend records, name -> (units, long name), in the driver's order
+#: (:data:`vppsim.engine.driver.HISTORY_NAMES`, where the names are declared). A public interface of run.nc.
+HISTORY_VARIABLES: dict[str, tuple[str, str]] = {name: _UNITS_AND_LONG_NAMES[name] for name in HISTORY_NAMES}
 
 
 @dataclasses.dataclass
@@ -70,3 +76,30 @@ class RunResult:
     snapshots: list[Snapshot] = dataclasses.field(default_factory=list)
     completed: bool = True
     failure: str = ""
+    stage_names: tuple[str, ...] = STAGE_NAMES  # the meaning of each stage code, in code order
+
+    @classmethod
+    def from_driver(
+        cls,
+        arrays: dict[str, np.ndarray],
+        stages: list[dict[str, Any]],
+        attrs: dict[str, Any],
+        *,
+        stage_names: tuple[str, ...],
+        snapshots: list[dict[str, Any]] = (),
+        completed: bool,
+        failure: str,
+    ) -> RunResult:
+        """The result of a run of :class:`vppsim.engine.driver.ProtocolRun`: its recorder's ``arrays()``, stage
+        records and snapshots (dicts), in whichever process the driver ran."""
+        return cls(
+            time=np.asarray(arrays["time"], dtype=np.float64),
+            series={name: np.asarray(arrays[name], dtype=np.float64) for name in HISTORY_NAMES},
+            stage=np.asarray(arrays["stage"], dtype=np.int8),
+            attrs=attrs,
+            stages=[StageRecord(**record) for record in stages],
+            snapshots=[Snapshot(**snapshot) for snapshot in snapshots],
+            completed=completed,
+            failure=failure,
+            stage_names=tuple(stage_names),
+        )

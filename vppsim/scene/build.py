@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from vppsim.engine import driver
+from vppsim.errors import UserError
 from vppsim.scene.envelope import (
     build_envelope,
     foil_link_law,
@@ -25,7 +27,7 @@ from vppsim.scene.envelope import (
 )
 from vppsim.scene.granules import fill_volume, granules_that_fit, seed_granules
 from vppsim.scene.protocol import FillStage, Numerics, OscillateStage, PressuriseStage, Protocol
-from vppsim.scene.scene import EffectSet, MaterialTable, Motion, ParticleKind, Scene
+from vppsim.scene.scene import CylinderWall, EffectSet, MaterialTable, Motion, ParticleKind, Scene
 from vppsim.scene.timestep import critical_time_step
 from vppsim.scene.walls import bottom_plate_height, build_cylinder, build_planes, top_plate_height
 from vppsim.spec.study import StudySpec
@@ -57,6 +59,7 @@ def _effects(spec: StudySpec, has_granules: bool, has_particles: bool) -> Effect
         pressure=foil and spec.loading.underpressure != 0.0,
         plane_walls=True,
         cylinder_wall=not foil,
+        fill_tube=foil and has_granules,
         fill_membrane=has_granules,
         drive=True,
     )
@@ -104,6 +107,15 @@ def build_scene(spec: StudySpec) -> Scene:
         density=np.array([foil_mass / (4.0 / 3.0 * math.pi * foil_radius**3), granule_density]),
     )
     effects = _effects(spec, has_granules=n_granules > 0, has_particles=True)
+    fill_tube = None
+    if effects.fill_tube:
+        # radius s_rm + r_kf: the envelope's outer centre radius continued upward; the granules' own material
+        fill_tube = CylinderWall(
+            radius=lattice.s_rm + foil_radius,
+            young_modulus=float(materials.young_modulus[GRANULE_MATERIAL]),
+            poisson_ratio=float(materials.poisson_ratio[GRANULE_MATERIAL]),
+            friction_angle=float(materials.friction_angle[GRANULE_MATERIAL]),
+        )
     gravity = np.array([0.0, 0.0, -spec.stages.fill.gravity]) if effects.gravity else np.zeros(3)
     return Scene(
         positions=np.concatenate([foil_positions, seeding.positions]),
@@ -121,7 +133,31 @@ def build_scene(spec: StudySpec) -> Scene:
         effects=effects,
         lattice=lattice,
         link_law=link_law,
+        fill_tube=fill_tube,
     )
+
+
+def _stage_order(spec: StudySpec) -> tuple[str, ...]:
+    """The stage order of ``spec`` (stages.order), checked against the registered stages of the driver."""
+    order = tuple(spec.stages.order or driver.BUILT_IN_STAGES)
+    problems = [f"stages.order: unknown stage '{name}' (registered: {', '.join(driver.STAGES)})"
+                for name in order if name not in driver.STAGES]
+    built_in = tuple(name for name in order if name in driver.BUILT_IN_STAGES)
+    if built_in != driver.BUILT_IN_STAGES or order[0] != "build" or len(set(order)) != len(order):
+        problems.append(f"stages.order: {list(order)} must start with build and hold each of "
+                        f"{', '.join(driver.BUILT_IN_STAGES)} once, in that order")
+    for name, parameters in spec.stages.options.items():
+        if name not in order or name in driver.BUILT_IN_STAGES:
+            problems.append(f"stages.options.{name}: not a registered stage of stages.order (built-in stages take "
+                            f"their parameters from their own sections)")
+        elif name in driver.STAGES:
+            unknown = sorted(set(parameters) - set(driver.STAGES[name].parameters))
+            if unknown:
+                problems.append(f"stages.options.{name}: unknown parameter(s) {unknown}; the stage takes "
+                                f"{sorted(driver.STAGES[name].parameters)}")
+    if problems:
+        raise UserError("; ".join(problems) + ". Fix the study's stages section.")
+    return order
 
 
 def build_protocol(spec: StudySpec) -> Protocol:
@@ -173,6 +209,9 @@ def build_protocol(spec: StudySpec) -> Protocol:
             threads=numerics.threads,
             max_overlap_ratio=numerics.max_overlap_ratio,
         ),
+        restart_interval=spec.output.restart_interval,
+        stages=_stage_order(spec),
+        stage_options={name: dict(parameters) for name, parameters in spec.stages.options.items()},
     )
 
 

@@ -62,3 +62,9 @@ class Protocol:
     gravity: float  # m/s^2 while filling (acts along -z)
     gravity_in_drive: bool
     numerics: Numerics
+    #: The stage names in order (vppsim.engine.driver.STAGES; the built-in ones by default)
+    stages: tuple[str, ...] = ("build", "fill", "pressurise", "oscillate")
+    #: {stage name: {parameter: value}} of the registered stages that are not built in (spec stages.options)
+    stage_options: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
+    #: s of wall time between restart checkpoints within a stage (one is written at every stage end too)
+    restart_interval: float = 120.0

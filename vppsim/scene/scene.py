@@ -59,6 +59,7 @@ class EffectSet:
     pressure: bool = False
     plane_walls: bool = True
     cylinder_wall: bool = False
+    fill_tube: bool = False
     fill_membrane: bool = False
     drive: bool = False
 
@@ -157,6 +158,9 @@ class Scene:
     lattice: FoilLattice | None = None
     link_law: FoilLinkLaw | None = None
     velocities: np.ndarray | None = None  # (N, 3) m/s initial; zeros when None
+    #: The fill stage's tube: a rigid cylinder continuing a foil envelope upward that touches granules only and
+    #: supports them while they pour in (inside the envelope the foil is closer); removed after the fill.
+    fill_tube: CylinderWall | None = None
 
     @property
     def n_particles(self) -> int:

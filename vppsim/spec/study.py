@@ -155,6 +155,17 @@ class StagesSpec(_Section):
     """Settings of the simulation stages that need more than a few values (paper Fig. 6)."""
 
     fill: FillStageSpec = Field(default_factory=FillStageSpec)
+    order: list[str] | None = Field(
+        None,
+        description=(
+            "The stages in order; default build, fill, pressurise, oscillate. A stage registered with "
+            "vppsim.engine.driver.register_stage may be named among them (after build); the built-in ones keep "
+            "their order."
+        ),
+    )
+    options: dict[str, dict[str, float]] = Field(
+        default_factory=dict, description="Parameters of the registered stages named in 'order', by stage name."
+    )
 
 
 class NumericsSpec(_Section):
@@ -202,6 +213,14 @@ class OutputSpec(_Section):
         None, gt=0, description="Time between recorded samples [s]; default: 200 samples per drive cycle."
     )
     snapshot_frames: int = Field(0, ge=0, description="Number of particle snapshots over the run (0 = none).")
+    restart_interval: float = Field(
+        120.0,
+        gt=0,
+        description=(
+            "Wall-clock seconds between restart checkpoints within a stage (one is written at every stage end too); "
+            "a killed run resumes from the last one."
+        ),
+    )
 
 
 class BackendSpec(_Section):

@@ -128,23 +128,23 @@ def _history_variable(name: str, values: np.ndarray, length: int) -> xr.Variable
     return xr.Variable(("time",), array, {"units": units, "long_name": long_name})
 
 
-def _stage_variable(stage: np.ndarray, length: int) -> xr.Variable:
+def _stage_variable(stage: np.ndarray, length: int, stage_names: tuple[str, ...]) -> xr.Variable:
     codes = np.asarray(stage)
     if codes.shape != (length,):
         raise DatasetSchemaError(
             f"The stage history has shape {codes.shape} but the time axis has {length} samples."
         )
-    if codes.size and (codes.min() < 0 or codes.max() >= len(STAGE_NAMES)):
+    if codes.size and (codes.min() < 0 or codes.max() >= len(stage_names)):
         raise DatasetSchemaError(
-            f"The stage history holds codes outside 0..{len(STAGE_NAMES) - 1} (the codes of STAGE_NAMES {STAGE_NAMES})."
+            f"The stage history holds codes outside 0..{len(stage_names) - 1} (the codes of the stages {stage_names})."
         )
     return xr.Variable(
         ("time",),
         codes.astype(np.int8),
         {
             "long_name": "simulation stage",
-            "flag_values": np.arange(len(STAGE_NAMES), dtype=np.int8),
-            "flag_meanings": " ".join(STAGE_NAMES),
+            "flag_values": np.arange(len(stage_names), dtype=np.int8),
+            "flag_meanings": " ".join(stage_names),
         },
     )
 
@@ -195,7 +195,7 @@ def result_to_dataset(
     data_vars: dict[str, xr.Variable] = {
         name: _history_variable(name, result.series[name], time.size) for name in HISTORY_VARIABLES
     }
-    data_vars["stage"] = _stage_variable(result.stage, time.size)
+    data_vars["stage"] = _stage_variable(result.stage, time.size, tuple(result.stage_names))
     data_vars.update(_stage_log_variables(result.stages))
     time_attributes = {"units": "s", "long_name": "simulated time since the start of the run"}
     coords = {"time": xr.Variable(("time",), time, time_attributes)}
@@ -259,4 +259,5 @@ def dataset_to_result(dataset: xr.Dataset) -> RunResult:
         stages=stages,
         completed=bool(int(dataset.attrs.get("completed", 0))),
         failure=str(dataset.attrs.get("failure", "")),
+        stage_names=tuple(str(dataset["stage"].attrs.get("flag_meanings", " ".join(STAGE_NAMES))).split()),
     )

@@ -8,9 +8,12 @@ A run directory holds:
 * ``run.log``     a human-readable log, one timestamped line per event;
 * ``status.json`` state (running / done / failed), pid, host, times, failure;
 * ``heartbeat``   touched by every checkpoint; an old heartbeat or a dead pid means the run was killed (stale);
+* ``restart/``    the protocol driver's restart checkpoints while the run is unfinished (the engine's whole state,
+                  the driver's position and recorder); removed when the run ends, completed or stopped by the guard;
 * ``DONE``        written last, only after a completed run.nc is in place: its presence is what "finished" means.
 
-A killed run therefore leaves a readable run.nc of its last checkpoint, marked ``completed = 0``.
+A killed run therefore leaves a readable run.nc of its last checkpoint, marked ``completed = 0``, and a restart
+checkpoint: the next run of the same spec resumes from it (``restart=True`` starts from zero instead).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import enum
 import hashlib
 import json
 import os
+import shutil
 import socket
 import tempfile
 import time as _time
@@ -31,6 +35,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from vppsim.engine.driver import latest_checkpoint
 from vppsim.engine.result import RunResult
 from vppsim.store.dataset import result_to_dataset
 from vppsim.store.snapshots import SNAPSHOT_FILE, snapshot_encoding, snapshots_to_dataset
@@ -41,6 +46,7 @@ LOG_FILE = "run.log"
 STATUS_FILE = "status.json"
 HEARTBEAT_FILE = "heartbeat"
 DONE_MARKER = "DONE"
+RESTART_DIRECTORY = "restart"
 
 #: A running run whose heartbeat is older than this [s] is reported stale (killed or hung).
 DEFAULT_STALE_AFTER = 600.0
@@ -216,6 +222,15 @@ def find_finished_run(results_root: Path | str, study_name: str, identifier: str
     return directory if _dataset_completed(directory / RUN_FILE) else None
 
 
+def checkpoint_position(checkpoint: Path | str) -> str:
+    """Where a restart checkpoint stands, in words: 'stage oscillate, t = 0.31 s'."""
+    try:
+        position = json.loads((Path(checkpoint) / "driver.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return "position unreadable"
+    return f"stage {position['stage_name']}, t = {position['time']:.6g} s"
+
+
 class RunWriter:
     """Writes one run directory: spec and status at the start, checkpoints while running, the result at the end.
 
@@ -255,6 +270,8 @@ class RunWriter:
         self.backend = backend
         self.engine_version = engine_version
         self.finished = False
+        #: the restart checkpoint this run resumes from (None: it starts from zero)
+        self.resumed_checkpoint: Path | None = None
         self._started = _now_iso()
         # Snapshots only accumulate during a run: a checkpoint rewrites snapshots.nc only when new ones came.
         self._snapshots_written = 0
@@ -263,6 +280,11 @@ class RunWriter:
     def run_path(self) -> Path:
         """Path of run.nc."""
         return self.directory / RUN_FILE
+
+    @property
+    def restart_directory(self) -> Path:
+        """Where the backend keeps its restart checkpoints while the run is unfinished."""
+        return self.directory / RESTART_DIRECTORY
 
     @property
     def snapshot_path(self) -> Path:
@@ -281,9 +303,13 @@ class RunWriter:
         backend: str,
         engine_version: str,
         force: bool = False,
+        restart: bool = False,
         stale_after: float = DEFAULT_STALE_AFTER,
     ) -> RunWriter:
         """Create (or, for a failed, stale or forced run, reset) the run directory and mark it running.
+
+        A stale or failed run that left a restart checkpoint is resumed instead of reset (its partial run.nc and
+        checkpoint stay; :attr:`resumed_checkpoint` names the checkpoint), unless ``restart`` or ``force``.
 
         Raises :class:`RunDirectoryError` when the same run is finished (reuse it with :func:`find_finished_run`,
         or pass ``force=True``) or still running in another process (``force=True`` takes it over).
@@ -313,18 +339,27 @@ class RunWriter:
                     f"{read_status(directory).get('pid')}, heartbeat in {directory / HEARTBEAT_FILE}). Wait for it, "
                     f"or take it over with --force."
                 )
-            writer._reset(state)
+            checkpoint = latest_checkpoint(str(writer.restart_directory))
+            if checkpoint is not None and not (force or restart) and state in (RunState.STALE, RunState.FAILED):
+                writer.resumed_checkpoint = Path(checkpoint)
+            else:
+                writer._reset(state)
         directory.mkdir(parents=True, exist_ok=True)
         write_text_atomic(spec_yaml, directory / SPEC_FILE)
         writer._write_status(RunState.RUNNING)
         writer._beat()
-        writer.log(f"run {identifier} started: study {study_name}, backend {backend} {engine_version}, seed {seed}")
+        if writer.resumed_checkpoint is not None:
+            writer.log(f"run {identifier} resumed from its restart checkpoint {writer.resumed_checkpoint.name} "
+                       f"({checkpoint_position(writer.resumed_checkpoint)}); run with --restart to start from zero")
+        else:
+            writer.log(f"run {identifier} started: study {study_name}, backend {backend} {engine_version}, seed {seed}")
         return writer
 
     def _reset(self, previous: RunState) -> None:
         """Remove the previous attempt's outputs, the DONE marker first so no reader sees a stale 'finished'."""
         for name in (DONE_MARKER, RUN_FILE, SNAPSHOT_FILE, STATUS_FILE, HEARTBEAT_FILE):
             (self.directory / name).unlink(missing_ok=True)
+        shutil.rmtree(self.restart_directory, ignore_errors=True)
         # A process killed in the middle of an atomic write leaves its temporary file behind.
         for temporary in self.directory.glob(".*.tmp"):
             temporary.unlink(missing_ok=True)
@@ -409,6 +444,8 @@ class RunWriter:
         self._write_snapshots(result, completed=bool(result.completed))
         write_netcdf_atomic(dataset, self.run_path)
         self.finished = True
+        # the run ended (completed, or stopped by the guard, which a resumed run would only repeat)
+        shutil.rmtree(self.restart_directory, ignore_errors=True)
         if result.completed:
             self._write_status(RunState.DONE, **self._progress(result))
             write_text_atomic(

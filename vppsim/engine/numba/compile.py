@@ -8,7 +8,8 @@ of the engine's sources.
 
 Numba checks only the timestamp of the file that defines a cached function, but the compiled code also holds
 the functions it calls (the laws, the kernels inside the time loop), which live in other files. The name
-therefore also carries a digest of every source file of this package: an edit to any of them (the recorder
+therefore also carries a digest of every source file of this package and of the protocol driver (whose
+pressure ramp the loop compiles): an edit to any of them (the recorder
 too) gives every variant a new cache entry instead of stale code. The old entries stay in ``__pycache__``
 until it is removed.
 """
@@ -24,12 +25,15 @@ import numpy as np
 
 _PACKAGE = Path(__file__).resolve().parent
 
+#: The protocol driver: the loop compiles its pressure ramp.
+_DRIVER = _PACKAGE.parent / "driver.py"
+
 
 def _source_digest() -> str:
     digest = hashlib.sha1()
-    for path in sorted(_PACKAGE.rglob("*.py")):
+    for path in [*sorted(_PACKAGE.rglob("*.py")), _DRIVER]:
         content = path.read_bytes()
-        digest.update(f"{path.relative_to(_PACKAGE)}\0{len(content)}\0".encode())
+        digest.update(f"{path.relative_to(_PACKAGE.parent)}\0{len(content)}\0".encode())
         digest.update(content)
     return digest.hexdigest()[:12]
 

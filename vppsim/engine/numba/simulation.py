@@ -7,10 +7,14 @@ loop asks for it, checks the runtime guard, and evaluates the energy ledger with
 from __future__ import annotations
 
 import dataclasses
+import json
+import math
+import os
 
 import numba
 import numpy as np
 
+from vppsim.engine.driver import Loads, ramp_pressure
 from vppsim.engine.numba import state as engine_state
 from vppsim.engine.numba.neighbours import build_pairs, empty_pairs
 from vppsim.engine.numba.step import FINISHED, OVERLAP_GUARD, REBUILD_NEIGHBOURS, build_advance
@@ -26,20 +30,6 @@ KINETIC_BLOWUP_FACTOR = 10.0
 
 class SimulationUnstable(RuntimeError):
     """The runtime guard stopped the run; the message names the likely cause and the fix."""
-
-
-@dataclasses.dataclass
-class StageControls:
-    """Loads of the current stage (SI). See :class:`vppsim.engine.numba.state.Controls`."""
-
-    gravity_z: float = 0.0
-    pressure: float = 0.0
-    pressure_target: float = 0.0
-    pressure_rate: float = 0.0
-    drive_amplitude: float = 0.0
-    drive_omega: float = 0.0
-    drive_time_origin: float = 0.0
-    membrane_height: float = 0.0
 
 
 @dataclasses.dataclass
@@ -87,7 +77,7 @@ class Simulation:
         self.walls = engine_state.make_walls(scene)
         self.params = engine_state.make_params(scene, time_step, local_damping, skin)
         self.max_overlap_ratio = max_overlap_ratio
-        self.controls = StageControls(gravity_z=float(scene.gravity[2]))
+        self.controls = Loads(gravity_z=float(scene.gravity[2]))
         self.time = 0.0
         self.steps = 0
         self.particle_steps = 0
@@ -117,6 +107,14 @@ class Simulation:
     def move_wall(self, wall: int, point: np.ndarray) -> None:
         self.walls.point[wall] = point
 
+    def put_up_fill_tube(self) -> None:
+        """Put the scene's fill tube up as the cylinder wall (granules only), for the fill stage."""
+        tube = self.scene.fill_tube
+        # math.tan, not np.tan: the two may differ in the last bit, and the tube's law has always used math.tan
+        self.walls.cylinder[:] = (
+            tube.radius, tube.young_modulus, tube.poisson_ratio, math.tan(tube.friction_angle), 1.0
+        )
+
     def remove_cylinder(self) -> None:
         """Take the cylinder away (the fill tube after filling), clearing its contact slots and history.
 
@@ -130,6 +128,43 @@ class Simulation:
         w.penetration[:, -1] = -1.0
         w.elastic_energy[:, -1] = 0.0
         self._energy_offset += self.ledger().energy_residual - before
+
+    # -- restart -------------------------------------------------------------------------------------
+    _STATE_TUPLES = ("bodies", "materials", "pairs", "links", "centres", "walls")
+    _STATE_SCALARS = ("time", "steps", "particle_steps", "neighbour_builds", "_needs_rebuild", "_energy_offset",
+                      "_initial_elastic_pending", "_removed")
+
+    def save_state(self, directory: str) -> None:
+        """Write the whole engine state into ``directory``: ``engine.npz`` (every array of the state tuples, bit
+        for bit, the neighbour list and contact histories included) and ``engine.json`` (scalars, loads,
+        effects, parameters). :meth:`load_state` then continues exactly as this simulation would."""
+        arrays = {
+            f"{group}.{name}": value
+            for group in self._STATE_TUPLES
+            for name, value in getattr(self, group)._asdict().items()
+        }
+        with open(os.path.join(directory, "engine.npz"), "wb") as handle:
+            np.savez(handle, **arrays)
+        scalars = {name: getattr(self, name) for name in self._STATE_SCALARS}
+        scalars.update(
+            controls=vars(self.controls), effects=dataclasses.asdict(self.effects), params=self.params._asdict()
+        )
+        with open(os.path.join(directory, "engine.json"), "w") as handle:
+            json.dump(scalars, handle)
+
+    def load_state(self, directory: str) -> None:
+        """Restore the state :meth:`save_state` wrote (same scene and settings)."""
+        with open(os.path.join(directory, "engine.json")) as handle:
+            scalars = json.load(handle)
+        with np.load(os.path.join(directory, "engine.npz")) as stored:
+            for group in self._STATE_TUPLES:
+                current = getattr(self, group)
+                setattr(self, group, type(current)(**{name: stored[f"{group}.{name}"] for name in current._fields}))
+        for name in self._STATE_SCALARS:
+            setattr(self, name, scalars[name])
+        self.controls = Loads(**scalars["controls"])
+        self.effects = EffectSet(**scalars["effects"])
+        self.params = engine_state.Params(**scalars["params"])
 
     # -- time loop -----------------------------------------------------------------------------------
     def _rebuild(self) -> None:
@@ -151,17 +186,7 @@ class Simulation:
                 self._check_finite()  # a cell grid cannot be built over NaN/inf positions
                 self._rebuild()
             c = self.controls
-            controls = engine_state.Controls(
-                time=self.time,
-                gravity_z=c.gravity_z,
-                pressure_start=c.pressure,
-                pressure_rate=c.pressure_rate,
-                pressure_max=c.pressure_target,
-                drive_amplitude=c.drive_amplitude,
-                drive_omega=c.drive_omega,
-                drive_time_origin=c.drive_time_origin,
-                membrane_height=c.membrane_height,
-            )
+            controls = engine_state.Controls(self.time, **vars(c))
             first_step = self._initial_elastic_pending
             steps, status, max_overlap = advance(
                 self.bodies, self.materials, self.pairs, self.links, self.centres, self.walls, self.params,
@@ -175,7 +200,7 @@ class Simulation:
             self.steps += steps
             self.particle_steps += steps * self.bodies.radius.shape[0]
             self.time += steps * self.params.time_step
-            c.pressure = self._ramped_pressure(c, steps)
+            c.pressure = ramp_pressure(c.pressure, c.pressure_rate, c.pressure_target, steps, self.params.time_step)
             if status == REBUILD_NEIGHBOURS:
                 self._needs_rebuild = True
             elif status == OVERLAP_GUARD:
@@ -190,14 +215,6 @@ class Simulation:
                 raise RuntimeError(f"unknown engine status {status}")
         self._check_finite()
         self._check_energy(kinetic_at_start)
-
-    def _ramped_pressure(self, c: StageControls, steps: int) -> float:
-        p = c.pressure + c.pressure_rate * steps * self.params.time_step
-        if c.pressure_rate > 0:
-            return min(p, c.pressure_target)
-        if c.pressure_rate < 0:
-            return max(p, c.pressure_target)
-        return p
 
     def _check_finite(self) -> None:
         b = self.bodies

@@ -8,10 +8,12 @@ C pressure centres, W plane walls.
 
 from __future__ import annotations
 
+from collections import namedtuple
 from typing import NamedTuple
 
 import numpy as np
 
+from vppsim.engine.driver import LOAD_NAMES
 from vppsim.scene.scene import Motion, ParticleKind, Scene, WallKind
 
 
@@ -120,18 +122,9 @@ class Params(NamedTuple):
     skin: float  # m
 
 
-class Controls(NamedTuple):
-    """Time-dependent loads of a stage, evaluated inside the compiled loop."""
-
-    time: float  # s at the start of the call
-    gravity_z: float  # m/s^2 (negative = down)
-    pressure_start: float  # Pa at the start of the call
-    pressure_rate: float  # Pa/s linear ramp
-    pressure_max: float  # Pa, ramp stops here (in magnitude)
-    drive_amplitude: float  # m
-    drive_omega: float  # rad/s
-    drive_time_origin: float  # s, x = A sin(omega (t - origin))
-    membrane_height: float  # m
+#: Time-dependent loads of a stage as the compiled loop reads them: ``time`` (s at the start of the call), then the
+#: fields of :class:`vppsim.engine.driver.Loads` under the same names (one record for Python and the loop).
+Controls = namedtuple("Controls", ("time",) + LOAD_NAMES)
 
 
 def _zeros3(n: int) -> np.ndarray:

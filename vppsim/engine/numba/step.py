@@ -13,6 +13,9 @@ import functools
 import math
 import types
 
+import numba
+
+from vppsim.engine import driver
 from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.kernels.bodies import make_body_kernel
 from vppsim.engine.numba.kernels.contacts import make_pair_kernel
@@ -47,7 +50,7 @@ def build_advance(effects: EffectSet, parallel: bool = True):
             links=effects.foil_links,
             pressure=effects.pressure,
             planes=effects.plane_walls,
-            cylinder=effects.cylinder_wall,
+            cylinder=effects.cylinder_wall or effects.fill_tube,
             membrane=effects.fill_membrane,
             friction=effects.friction,
             gravity=effects.gravity,
@@ -55,9 +58,10 @@ def build_advance(effects: EffectSet, parallel: bool = True):
             drive=effects.drive,
             parallel=parallel,
         ),
+        "ramp_pressure": numba.njit(cache=True)(driver.ramp_pressure),
     }
 
-    # pair_forces, link_forces, pressure_forces and advance_bodies below are the ``kernels``, given to the loop
+    # pair_forces, link_forces, pressure_forces, advance_bodies and ramp_pressure below are the ``kernels``, given to the loop
     # as its globals once it is defined (see the end of this function)
     def advance(bodies, materials, pairs, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
         dt = params.time_step
@@ -70,11 +74,7 @@ def build_advance(effects: EffectSet, parallel: bool = True):
             if LINKS:
                 link_forces(bodies, links, params)
             if PRESSURE:
-                p = controls.pressure_start + controls.pressure_rate * step * dt
-                if controls.pressure_rate > 0.0 and p > controls.pressure_max:
-                    p = controls.pressure_max
-                elif controls.pressure_rate < 0.0 and p < controls.pressure_max:
-                    p = controls.pressure_max
+                p = ramp_pressure(controls.pressure, controls.pressure_rate, controls.pressure_target, step, dt)
                 pressure_forces(bodies, centres, p)
             drive_velocity = 0.0
             if DRIVE:

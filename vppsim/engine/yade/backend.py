@@ -2,7 +2,8 @@
 
 The backend writes the Scene's arrays (``scene.npz``) and the protocol and parameters (``run.json``) into a
 temporary work directory, copies the Yade-side script (:mod:`vppsim.engine.yade.script_template`, a plain
-Python file run by Yade's interpreter, which cannot import vppsim) next to them, runs
+Python file run by Yade's interpreter, which cannot import vppsim: the engine port) and the protocol driver
+(:mod:`vppsim.engine.driver`, numpy only, the same module the Numba backend runs) next to them, runs
 ``yade -n -x -j <threads> script.py`` as a subprocess, and reads the histories the script recorded
 (``outputs.npz``: histories and a summary) back into a :class:`~vppsim.engine.result.RunResult` of the run.nc schema.
 
@@ -15,9 +16,9 @@ are refused with :class:`~vppsim.engine.backend.UnsupportedEffect` before anythi
   a different wall;
 * plane walls that are not axis-aligned (Yade's ``Wall`` is a plane normal to x, y or z).
 
-Filling a foil envelope is reproduced: the Numba backend pours the granules through a rigid fill tube (a
-granules-only cylinder of radius s_rm + r_kf continuing the envelope upward, removed after filling); the script
-applies the same contact law to the granules from Python every step (see :func:`fill_tube_record`).
+Filling a foil envelope is reproduced: the scene's fill tube (a granules-only cylinder of radius s_rm + r_kf
+continuing the envelope upward, removed after filling) gets the Numba engine's contact law, applied to the
+granules from Python every step (see :func:`fill_tube_record`).
 
 Energy terms come from Yade's ``O.energy`` where Yade books them and are accumulated by the script otherwise;
 see :class:`Recorder` in the script for the mapping. The damping dissipation is Yade's own estimate
@@ -47,7 +48,8 @@ import numpy as np
 
 from vppsim import __version__
 from vppsim.engine.backend import Capabilities, CheckpointSink, StageProgress, UnsupportedEffect, choose_time_step
-from vppsim.engine.result import HISTORY_VARIABLES, RunResult, StageRecord
+from vppsim.engine import driver
+from vppsim.engine.result import RunResult
 from vppsim.scene.protocol import Protocol
 from vppsim.scene.scene import EffectSet, ParticleKind, Scene
 
@@ -65,6 +67,7 @@ SUPPORTED_EFFECTS: frozenset[str] = frozenset(
         "pressure",
         "plane_walls",
         "fill_membrane",
+        "fill_tube",
         "drive",
     }
 )
@@ -119,34 +122,26 @@ def _plane_record(plane) -> dict[str, Any]:
     }
 
 
-def fill_tube_record(scene: Scene, protocol: Protocol) -> dict[str, float] | None:
-    """The fill tube of the Numba backend's fill stage as the script needs it, None when there is none.
-
-    Only a foil envelope that is filled gets one (``StageRunner._fill`` of the Numba backend): radius
-    s_rm + r_kf [m] (the lattice's centre radius plus the foil sphere radius, particle 0 being a foil sphere),
-    the granule material's Young modulus [Pa] and Poisson ratio, and the tangent of its friction angle.
-    """
-    lattice = scene.lattice
-    if protocol.fill is None or lattice is None:
+def fill_tube_record(scene: Scene) -> dict[str, float] | None:
+    """The scene's fill tube as the script needs it (radius [m], the granule material's Young modulus [Pa],
+    Poisson ratio and the tangent of its friction angle), None when the scene has none."""
+    tube = scene.fill_tube
+    if tube is None:
         return None
-    granules = np.asarray(scene.kind) == ParticleKind.GRANULE
-    if not granules.any():
-        return None
-    granule = int(np.asarray(scene.material)[granules][0])
-    table = scene.materials
     return {
-        "radius": float(lattice.s_rm + float(scene.radii[0])),
-        "young_modulus": float(table.young_modulus[granule]),
-        "poisson_ratio": float(table.poisson_ratio[granule]),
-        "tan_friction": float(math.tan(table.friction_angle[granule])),
+        "radius": float(tube.radius),
+        "young_modulus": float(tube.young_modulus),
+        "poisson_ratio": float(tube.poisson_ratio),
+        "tan_friction": float(math.tan(tube.friction_angle)),
     }
 
 
 def write_inputs(workdir: Path, scene: Scene, config: dict[str, Any]) -> Path:
     """Write ``scene.npz``, ``run.json`` and ``script.py`` into ``workdir``; returns the script's path.
 
-    ``config`` holds the mode-specific entries (mode, time_step, protocol, bench, fill_tube); the scene-derived
-    ones are added here.
+    ``config`` holds the mode-specific entries (mode, time_step, protocol, bench, restart_directory); the
+    scene-derived ones are added here. The protocol driver and the module of every registered stage the protocol
+    names that is not built in are copied next to the script (``stage_modules`` lists them).
     """
     n = scene.n_particles
     lattice = scene.lattice
@@ -172,9 +167,16 @@ def write_inputs(workdir: Path, scene: Scene, config: dict[str, Any]) -> Path:
         ),
     )
     cylinder = scene.cylinder
+    shutil.copyfile(driver.__file__, workdir / "driver.py")
+    stage_modules = []
+    for index, source in enumerate(driver.stage_modules(config.get("protocol", {}).get("stages") or ())):
+        stage_modules.append(str(workdir / f"stage_{index}.py"))
+        shutil.copyfile(source, stage_modules[-1])
     full_config = {
-        "fill_tube": None,
+        "restart_directory": None,
         **config,
+        "stage_modules": stage_modules,
+        "fill_tube": fill_tube_record(scene),
         "effects": dataclasses.asdict(scene.effects),
         "planes": [_plane_record(plane) for plane in scene.planes],
         "cylinder": None if cylinder is None else dataclasses.asdict(cylinder),
@@ -322,17 +324,20 @@ class YadeBackend:
         *,
         progress: StageProgress | None = None,
         checkpoint: CheckpointSink | None = None,
+        restart: Path | None = None,
     ) -> RunResult:
         """Run ``scene`` through ``protocol`` in Yade.
 
-        ``checkpoint`` receives the partial result (``completed`` False) the script writes at each stage end and
-        every ``CHECKPOINT_INTERVAL`` s of wall time (see the script's docstring).
+        ``checkpoint`` receives the partial result (``completed`` False) the script writes when the driver asks
+        for one (see the script's docstring); ``restart`` is the driver's restart directory (Yade's O.save and the
+        script's own state go there), from whose newest checkpoint the run resumes.
         """
         self.capabilities().check(self.name, scene.effects)
         time_step, limit = choose_time_step(scene, protocol)
         threads = self.resolve_threads(protocol)
         config = {"mode": "run", "time_step": time_step, "protocol": dataclasses.asdict(protocol),
-                  "numerics": dataclasses.asdict(protocol.numerics), "fill_tube": fill_tube_record(scene, protocol)}
+                  "numerics": dataclasses.asdict(protocol.numerics),
+                  "restart_directory": None if restart is None else str(Path(restart).resolve())}
         start = wallclock.perf_counter()
         with self._workdir() as workdir:
             script = write_inputs(workdir, scene, config)
@@ -365,14 +370,12 @@ class YadeBackend:
             "drive_frequency": protocol.oscillate.frequency,
             "drive_amplitude": protocol.oscillate.amplitude,
         }
-        return RunResult(
-            time=histories["time"],
-            series={name: histories[name] for name in HISTORY_VARIABLES},
-            stage=histories["stage"].astype(np.int8),
-            attrs=attrs,
-            stages=[StageRecord(**record) for record in summary["stages"]],
-            completed=bool(summary["completed"]),
-            failure=summary["failure"],
+        if summary["resumed_from"] is not None:
+            resumed = summary["resumed_from"]
+            attrs["resumed_from"] = f"{resumed['checkpoint']} ({resumed['stage']}, t = {resumed['time']:.6g} s)"
+        return RunResult.from_driver(
+            histories, summary["stages"], attrs, stage_names=tuple(summary["stage_names"]),
+            completed=bool(summary["completed"]), failure=summary["failure"],
         )
 
     @contextlib.contextmanager

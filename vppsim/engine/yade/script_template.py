@@ -1,14 +1,17 @@
-"""The Yade side of vppsim's 'yade' backend: runs one Scene through the Protocol inside Yade.
+"""The Yade side of vppsim's 'yade' backend: the engine port of the protocol driver, inside Yade.
 
 Executed by ``yade -n -x`` (Yade's own Python, not vppsim's environment: this file imports only numpy and
 Yade). The work directory in ``$VPPSIM_YADE_WORKDIR`` holds the inputs written by
 :mod:`vppsim.engine.yade.backend`:
 
 * ``scene.npz``: the Scene's arrays (SI units, particle order of the Scene; Yade body id = Scene index);
-* ``run.json``: protocol, time step, link law, effects, mode (``run`` or ``bench``).
+* ``run.json``: protocol, time step, link law, effects, mode (``run`` or ``bench``), restart directory;
+* ``driver.py``: vppsim's protocol driver (:mod:`vppsim.engine.driver`), shipped as it is and imported here
+  under its own name, plus the module files of any registered stages that are not built in.
 
-and receives the outputs: ``outputs.npz`` (time, stage codes, one array per history name, and ``summary``: a
-JSON string of attributes, stage records, completion), or ``bench.json`` in bench mode.
+and receives the outputs: ``outputs.npz`` (the driver's histories, and ``summary``: a JSON string of attributes,
+stage records, completion), or ``bench.json`` in bench mode. The stages, sampling, stop criteria, checkpoints
+and restart files are the driver's; this file is the engine side only (:class:`YadePort`).
 
 The physics reproduces vppsim's Numba engine on Yade's own engines:
 
@@ -22,13 +25,14 @@ The physics reproduces vppsim's Numba engine on Yade's own engines:
 * plates: axis-aligned ``utils.wall`` bodies (Yade uses the sphere radius on both sides of a wall contact);
 * the one-way fill membrane: frictionless, so its force is a normal spring k_n (z + r - h) on the granules
   that have fully passed below it, applied from Python (Yade has no one-way wall);
-* the fill tube (filling a foil envelope only): a rigid vertical cylinder of radius s_rm + r_kf about the z
-  axis that touches granules only, applied from Python like the membrane (Yade has no inward-facing
+* the fill tube (the scene's ``fill_tube``, filling a foil envelope only): a rigid vertical cylinder about the
+  z axis that touches granules only, applied from Python like the membrane (Yade has no inward-facing
   cylinder wall). Its law is the Numba engine's cylinder contact term for term: Yade's linear law with the
   sphere radius on both sides, normal radially outward, gap = radius - r_xy, the incremental shear force
   carried with the contact frame (ScGeom::rotate), the ratcheting factor 2R/(2R - u_n) on the translational
   relative velocity, and the Coulomb cap at the smaller friction of granule and tube;
-* pressure (Eqs 3-5): F_j = -p A_j on the centre spheres, recomputed every step from current positions;
+* pressure (Eqs 3-5): F_j = -p A_j on the centre spheres, recomputed every step from current positions, p on
+  the driver's ramp (``driver.ramp_pressure``);
 * drive: driven spheres and the top plate get the velocity that lands them on A sin(ω t) exactly each step.
 
 Engine order of one step (the Numba engine's order, so both see the same state):
@@ -36,19 +40,22 @@ ForceResetter, collider, ``before_interactions`` (positions, plate velocity, Eq 
 InteractionLoop, ``after_interactions`` (pressure, membrane, fill tube, drive reaction and works), the driven
 spheres' velocity, NewtonIntegrator (leapfrog with Cundall local damping, gravity damped as well).
 
-Checkpoints: at every stage end, and at a sample when ``CHECKPOINT_INTERVAL`` s of wall time have passed
-since the last one, the script writes the histories so far and their summary as one file
-(``partial_outputs.npz``, by an atomic rename, so the backend never reads half a file or histories and a
-summary of two different checkpoints) and prints ``VPPSIM_CHECKPOINT``; the backend hands them to the store.
-The backend reads the file when it reads that line; if the script has written a newer checkpoint meanwhile it
-gets the newer one, which is as valid (and may then hand the same one over twice).
+Partial results: when the driver asks for one (stage ends, and every ``driver.PARTIAL_INTERVAL`` s of wall
+time), the script writes the histories so far and their summary as one file (``partial_outputs.npz``, by an
+atomic rename, so the backend never reads half a file) and prints ``VPPSIM_CHECKPOINT``; the backend hands them
+to the store. If the script has written a newer one by the time the backend reads it, the backend gets the
+newer one, which is as valid.
 """
 
+import dataclasses
+import importlib.util
 import json
 import math
 import os
+import pickle
 import sys
 import time
+import types
 
 import numpy as np
 from yade import (
@@ -80,35 +87,11 @@ from yade.config import version
 GRANULE, FOIL, FOIL_CENTRE = 0, 1, 2
 FREE, FIXED, DRIVEN = 0, 1, 2
 BOTTOM_PLATE, TOP_PLATE, FILL_MEMBRANE = 0, 1, 2
-STAGE_CODES = {"build": 0, "fill": 1, "pressurise": 2, "oscillate": 3}
-HISTORY_NAMES = (
-    "displacement",
-    "force",
-    "underpressure",
-    "envelope_volume",
-    "contacts",
-    "max_overlap_ratio",
-    "escaped_granules",
-    "kinetic_energy",
-    "elastic_energy",
-    "friction_dissipation",
-    "damping_dissipation",
-    "gravity_work",
-    "pressure_work",
-    "drive_work",
-    "energy_residual",
-)
 #: Collision masks: spheres that share KINEMATIC_MASK (fixed or driven ones) are not paired by the collider.
 FREE_MASK, KINEMATIC_MASK = 0b01, 0b10
 #: Bond adhesion large enough that a link never yields in tension or shear (the links are unbreakable).
 UNBREAKABLE = 1.0e300
-#: Seconds of wall time between checkpoints written at samples (the Numba backend's interval).
-CHECKPOINT_INTERVAL = 20.0
 CHECKPOINT_LINE = "VPPSIM_CHECKPOINT"
-
-
-class RunStopped(Exception):
-    """The runtime guard stopped the run (overlap too large or non-finite state)."""
 
 
 def linear_stiffness(young_a, radius_a, ratio_a, young_b, radius_b, ratio_b):
@@ -168,6 +151,8 @@ class YadeScene:
         self.centres = arrays["centres"].astype(int)
         self.centre_neighbours = arrays["centre_neighbours"].astype(int)
         self.planes = config["planes"]
+        bottoms = [p["point"][2] for p in self.planes if p["kind"] == BOTTOM_PLATE]
+        self.bottom = bottoms[0] if bottoms else None
         self.wall_materials = []
         self.wall_ids = {}  # plane index -> Yade body id (while the wall exists)
         self.alive = np.ones(self.n_particles, dtype=bool)
@@ -364,6 +349,11 @@ class StepHooks:
         self.pressure_rate = rate
         self.pressure_origin_iter = O.iter
 
+    def restart_pressure_work(self):
+        """Pressure switched on: its work is counted from the positions of the next step on."""
+        self._centre_previous = None
+        self._centre_force[:] = 0.0
+
     def start_membrane(self, height):
         """One-way membrane at ``height`` [m] (frictionless plane, normal -z, acting on entered granules)."""
         index = next(k for k, plane in enumerate(self.config["planes"]) if plane["kind"] == FILL_MEMBRANE)
@@ -406,19 +396,15 @@ class StepHooks:
         self.membrane_contacts = 0
         self.membrane_max_overlap = 0.0
 
-    def start_drive(self, amplitude, omega):
+    def start_drive(self, amplitude, omega, origin_iter):
         self.drive_amplitude = amplitude
         self.drive_omega = omega
-        self.drive_origin_iter = O.iter
+        self.drive_origin_iter = origin_iter
 
     def current_pressure(self):
-        """Pressure of the current step [Pa]: the linear ramp from the stage controls, capped at its target."""
-        p = self.pressure_start + self.pressure_rate * (O.iter - self.pressure_origin_iter) * self.dt
-        if self.pressure_rate > 0.0 and p > self.pressure_target:
-            p = self.pressure_target
-        elif self.pressure_rate < 0.0 and p < self.pressure_target:
-            p = self.pressure_target
-        return p
+        """Pressure of the current step [Pa]: the driver's ramp from the start of the current advance."""
+        return driver.ramp_pressure(self.pressure_start, self.pressure_rate, self.pressure_target,
+                                    O.iter - self.pressure_origin_iter, self.dt)
 
     # -- the step --------------------------------------------------------------------------------------
     def needs_positions(self):
@@ -472,7 +458,7 @@ class StepHooks:
             self.pressure_work += float(np.sum(self._centre_force * (centres - self._centre_previous)))
         self._centre_previous = centres
         self.pressure = self.current_pressure()
-        areas = tributary_areas(positions, scene.centres, scene.centre_neighbours)
+        areas = driver.tributary_area_vectors(positions, scene.centres, scene.centre_neighbours)
         self._centre_force = -self.pressure * areas  # Eq 5, oriented so an underpressure pushes inward
         if self.pressure != 0.0:
             for particle, force in zip(scene.centres, self._centre_force):
@@ -549,12 +535,6 @@ class StepHooks:
             O.forces.addT(int(particle), Vector3(*(float(c) for c in torque[row])))
 
 
-def tributary_areas(positions, centres, neighbours):
-    """A_j of Eqs 3-4, (C, 3) m²: Σ_i (P_i - S_j) × (P_{(i+1) mod 4} - S_j)."""
-    arms = positions[neighbours] - positions[centres][:, None, :]
-    return np.cross(arms, np.roll(arms, -1, axis=1)).sum(axis=1)
-
-
 def drive_reaction():
     """Force the drive applies along +z to hold the driven spheres and the top plate on their path [N]."""
     total = 0.0
@@ -565,31 +545,126 @@ def drive_reaction():
     return -total
 
 
-class Recorder:
-    """One row of every history per sample; the energy ledger from Yade's O.energy plus vppsim's own terms.
+def energy_term(name):
+    """Yade's O.energy[name] (J), 0 when no engine has booked that term yet."""
+    return float(O.energy[name]) if name in O.energy.keys() else 0.0
+
+
+class YadePort:
+    """The protocol driver's engine port on Yade (see vppsim.engine.driver.EnginePort).
 
     Mapping of the ledger (vppsim name <- Yade): kinetic_energy <- computed here over the free spheres
     (translation + rotation, half-step velocities, like the Numba engine); elastic_energy <- O.energy
     'elastPotential' (contacts and walls) + the bond law's normal, shear (and bending) energies + the
     membrane's springs + the fill tube's contacts; friction_dissipation <- 'plastDissip' + the fill tube's
-    slip; damping_dissipation <- 'nonviscDamp' (Yade's
-    estimate dt λ Σ|F||v| per component); gravity_work <- -'gravWork'; pressure_work and drive_work are
-    accumulated here each step (Yade does not see these loads as work).
+    slip; damping_dissipation <- 'nonviscDamp' (Yade's estimate dt λ Σ|F||v| per component); gravity_work <-
+    -'gravWork'; pressure_work and drive_work are accumulated by the step hooks (Yade does not see these loads
+    as work).
     """
 
     def __init__(self, scene, hooks):
         self.scene = scene
         self.hooks = hooks
-        self.time = []
-        self.stage = []
-        self.rows = {name: [] for name in HISTORY_NAMES}
-        self.displacement_origin = 0.0
+        self.scene_effects = config["effects"]
+        self.time_step = config["time_step"]
+        self._loads = driver.Loads(gravity_z=float(config["gravity"][2]))
+        self.effects = {"gravity": self.scene_effects["gravity"], "fill_membrane": False, "fill_tube": False,
+                        "pressure": self.scene_effects["pressure"], "drive": False}
         self.plate_on = False
+        self.particle_steps = 0
         self.energy_offset = 0.0
         self.energy_offset = -self.stored_energy()
-        bottoms = [p["point"][2] for p in scene.planes if p["kind"] == BOTTOM_PLATE]
-        self.bottom = bottoms[0] if bottoms else None
-        self.max_overlap = 0.0
+        self._contacts_at = None
+        self._apply()
+
+    # -- time and loads --------------------------------------------------------------------------------
+    @property
+    def time(self):
+        return O.iter * self.time_step
+
+    @property
+    def steps(self):
+        return O.iter
+
+    def particle_count(self):
+        return int(np.count_nonzero(self.scene.alive))
+
+    def advance(self, steps):
+        """``steps`` Yade steps under the current loads, then the runtime guard (as the Numba engine's)."""
+        hooks = self.hooks
+        loads = self._loads
+        hooks.pressure_start, hooks.pressure_origin_iter = loads.pressure, O.iter
+        # O.step() runs synchronously; O.run(n, True) polls for completion every ~40 ms, too slow for short chunks
+        for _ in range(int(steps)):
+            O.step()
+        self.particle_steps += int(steps) * self.particle_count()
+        loads.pressure = driver.ramp_pressure(loads.pressure, loads.pressure_rate, loads.pressure_target, steps,
+                                              self.time_step)
+        positions = self.scene.positions()
+        if not np.isfinite(positions[self.scene.alive]).all():
+            raise driver.RunStopped(
+                f"non-finite positions at t = {self.time:.6g} s (step {O.iter}): the integration diverged. Likely "
+                "cause: a time step above the stability limit. Fix: lower numerics.time_step_safety."
+            )
+        _, overlap = self.contacts()
+        guard = config["numerics"]["max_overlap_ratio"]
+        if overlap > guard:
+            raise driver.RunStopped(
+                f"overlap {overlap:.3g} of a particle radius exceeded the guard {guard:.3g} at t = {self.time:.6g} s "
+                f"(step {O.iter}). Likely causes: a time step too close to the stability limit, a load applied "
+                "too fast for the contact stiffness, or too soft granules. Fix: lower numerics.time_step_safety, "
+                "lengthen loading.ramp_time, or raise the mass scaling."
+            )
+
+    def loads(self):
+        return dataclasses.asdict(self._loads)
+
+    def set_loads(self, **changes):
+        for name, value in changes.items():
+            setattr(self._loads, name, value)
+        self._apply()
+
+    def set_effects(self, **flags):
+        self.effects.update(flags)
+        self._apply()
+
+    def _apply(self):
+        """Bring Yade's gravity and the step hooks in line with the current effects and loads."""
+        hooks, loads, effects = self.hooks, self._loads, self.effects
+        newton.gravity = (0.0, 0.0, loads.gravity_z if effects["gravity"] else 0.0)
+        if effects["fill_membrane"] and hooks.membrane_height != loads.membrane_height:
+            hooks.start_membrane(loads.membrane_height)
+        if effects["fill_tube"] and hooks.tube is None:
+            hooks.start_tube(config["fill_tube"])
+        hooks.set_pressure_ramp(loads.pressure, loads.pressure_target, loads.pressure_rate)
+        pressure_on = effects["pressure"] and self.scene.centres.shape[0] > 0
+        if pressure_on and not hooks.pressure_on:
+            hooks.restart_pressure_work()
+        hooks.pressure_on = pressure_on
+        if effects["drive"]:
+            hooks.start_drive(loads.drive_amplitude, loads.drive_omega,
+                              int(round(loads.drive_time_origin / self.time_step)))
+        else:
+            hooks.drive_origin_iter = None
+
+    def set_top_plate(self, on):
+        if on and not self.plate_on:
+            add_walls(self.scene, include_top_plate=True)
+        self.plate_on = on and any(p["kind"] == TOP_PLATE for p in config["planes"])
+
+    def end_fill(self):
+        before = self.ledger()["energy_residual"]
+        outside = (self.scene.kind == GRANULE) & ~self.scene.entered
+        removed = self.scene.remove_granules(outside)
+        self.hooks.stop_membrane()
+        self.hooks.stop_tube()
+        self.effects.update(fill_membrane=False, fill_tube=False)
+        self._contacts_at = None
+        # the stored energy carried away by the removed granules, the membrane and the tube is booked, so the
+        # residual stays continuous
+        self.energy_offset += self.ledger()["energy_residual"] - before
+        self.set_top_plate(True)
+        return removed
 
     # -- observables -----------------------------------------------------------------------------------
     def kinetic_energy(self):
@@ -606,7 +681,7 @@ class Recorder:
         # before the first step the bond law has no scene yet (and the links, built at rest, store nothing)
         if self.scene.effects["foil_links"] and self.scene.links.shape[0] and O.iter > 0:
             energy += bond_law.normElastEnergy() + bond_law.shearElastEnergy()
-            if self.scene.config["link_law"]["bending_stiffness"] > 0.0:
+            if config["link_law"]["bending_stiffness"] > 0.0:
                 energy += bond_law.bendingElastEnergy()
         return energy
 
@@ -633,8 +708,17 @@ class Recorder:
             "energy_residual": residual,
         }
 
-    def contacts_and_overlap(self):
+    def particles(self):
+        alive = self.scene.alive
+        return self.scene.positions()[alive], self.scene.radius[alive], self.scene.kind[alive] == GRANULE
+
+    def drive_reaction(self):
+        return drive_reaction()
+
+    def contacts(self):
         """(contacts, largest overlap / smaller radius) over sphere and wall contacts, links excluded."""
+        if self._contacts_at is not None and self._contacts_at[0] == O.iter:
+            return self._contacts_at[1]
         radius = self.scene.radius
         n = self.scene.n_particles
         count = 0
@@ -646,14 +730,13 @@ class Recorder:
             if depth <= 0.0:
                 continue
             count += 1
-            a, b = interaction.id1, interaction.id2
-            smaller = min(radius[i] for i in (a, b) if i < n)
+            smaller = min(radius[i] for i in (interaction.id1, interaction.id2) if i < n)
             largest = max(largest, depth / smaller)
         hooks = self.hooks
-        return (
-            count + hooks.membrane_contacts + hooks.tube_contacts,
-            max(largest, hooks.membrane_max_overlap, hooks.tube_max_overlap),
-        )
+        found = (count + hooks.membrane_contacts + hooks.tube_contacts,
+                 max(largest, hooks.membrane_max_overlap, hooks.tube_max_overlap))
+        self._contacts_at = (O.iter, found)
+        return found
 
     def top_plate_z(self):
         if plate.ids:
@@ -663,261 +746,67 @@ class Recorder:
             return float(np.mean([O.bodies[i].state.pos[2] for i in driven]))
         return 0.0
 
-    def envelope_volume(self, positions):
-        """½ Σ_j S_j · A_j in the xy-plane over the centres (m³), or π R² h for the rigid cylinder."""
-        scene = self.scene
-        if scene.centres.shape[0] == 0:
-            cylinder = scene.config["cylinder"]
-            if cylinder is None:
-                return math.nan
-            return math.pi * cylinder["radius"] ** 2 * (self.top_plate_z() - (self.bottom or 0.0))
-        areas = tributary_areas(positions, scene.centres, scene.centre_neighbours)
-        s = positions[scene.centres]
-        return float(0.5 * np.sum(s[:, 0] * areas[:, 0] + s[:, 1] * areas[:, 1]))
+    def granule_count(self):
+        return int(self.scene.granule_ids.shape[0])
 
-    def escaped_granules(self, positions):
-        scene = self.scene
-        pos = positions[scene.granule_ids]
-        if pos.shape[0] == 0:
-            return 0
-        radial = np.hypot(pos[:, 0], pos[:, 1])
-        if scene.n_foil:
-            foil = positions[: scene.n_foil]
-            limit = float(np.hypot(foil[:, 0], foil[:, 1]).max() + scene.radius[: scene.n_foil].max())
-        elif scene.config["cylinder"] is not None:
-            limit = scene.config["cylinder"]["radius"]
-        else:
-            limit = math.inf  # no envelope: only the plates bound the granules
-        outside = radial > limit
-        if self.bottom is not None:
-            outside |= pos[:, 2] < self.bottom
-        if self.plate_on:
-            outside |= pos[:, 2] > self.top_plate_z()
-        return int(np.count_nonzero(outside))
+    def entered_granules(self):
+        return int(np.count_nonzero(self.scene.entered))
 
-    # -- recording -------------------------------------------------------------------------------------
-    def sample(self, stage):
-        positions = self.scene.positions()
-        if not np.isfinite(positions[self.scene.alive]).all():
-            raise RunStopped(
-                f"non-finite positions at t = {O.time:.6g} s (step {O.iter}): the integration diverged. Likely "
-                "cause: a time step above the stability limit. Fix: lower numerics.time_step_safety."
-            )
-        now = O.iter * self.hooks.dt
-        if self.time and self.time[-1] == now:
-            # a second sample at the same instant (a stage boundary) replaces the first, as in the Numba engine
-            self.time.pop()
-            self.stage.pop()
-            for values in self.rows.values():
-                values.pop()
-        self.time.append(now)
-        self.stage.append(STAGE_CODES[stage])
-        row = self.rows
-        row["displacement"].append(self.top_plate_z() - self.displacement_origin if stage == "oscillate" else 0.0)
-        row["force"].append(drive_reaction())
-        row["underpressure"].append(self.hooks.current_pressure())  # the pressure of the step to come
-        row["envelope_volume"].append(self.envelope_volume(positions))
-        contacts, overlap = self.contacts_and_overlap()
-        row["contacts"].append(contacts)
-        row["max_overlap_ratio"].append(overlap)
-        row["escaped_granules"].append(self.escaped_granules(positions))
-        for name, value in self.ledger().items():
-            row[name].append(value)
-        guard = config["numerics"]["max_overlap_ratio"]
-        if overlap > guard:
-            raise RunStopped(
-                f"overlap {overlap:.3g} of a particle radius exceeded the guard {guard:.3g} at t = {O.time:.6g} s "
-                f"(step {O.iter}). Likely causes: a time step too close to the stability limit, a load applied "
-                "too fast for the contact stiffness, or too soft granules. Fix: lower numerics.time_step_safety, "
-                "lengthen loading.ramp_time, or raise the mass scaling."
-            )
-
-    def write(self, path, summary):
-        """The histories so far and ``summary`` (a dict, stored as a JSON string) as ``path`` (.npz), written to a
-        temporary name and renamed, so a reader never sees half a file."""
-        arrays = {name: np.asarray(values, dtype=float) for name, values in self.rows.items()}
-        temporary = path + ".tmp"
-        with open(temporary, "wb") as handle:
-            np.savez(handle, time=np.asarray(self.time, dtype=float), stage=np.asarray(self.stage, dtype=np.int8),
-                     summary=np.asarray(json.dumps(summary)), **arrays)
-        os.replace(temporary, path)
-
-
-def energy_term(name):
-    """Yade's O.energy[name] (J), 0 when no engine has booked that term yet."""
-    return float(O.energy[name]) if name in O.energy.keys() else 0.0
-
-
-class StageRunner:
-    """The stages of the Protocol, sampled and stopped exactly like the Numba backend's StageRunner."""
-
-    def __init__(self, scene, hooks, recorder, config, workdir):
-        self.scene = scene
-        self.hooks = hooks
-        self.recorder = recorder
-        self.config = config
-        self.workdir = workdir
-        self.protocol = config["protocol"]
-        self.dt = config["time_step"]
-        self.stages = []
-        self.particle_steps = 0
-        self.start_wall = time.perf_counter()
-        self.last_checkpoint = self.start_wall
-
-    def write_outputs(self, prefix, completed, failure):
-        """Histories and summary as ``<prefix>outputs.npz`` in the work directory."""
-        self.recorder.write(
-            os.path.join(self.workdir, prefix + "outputs.npz"),
-            {
-                "completed": completed,
-                "failure": failure,
-                "stages": self.stages,
-                "wall_time": time.perf_counter() - self.start_wall,
-                "particle_steps": self.particle_steps,
-                "yade_version": version,
-                "threads": O.numThreads,
-            },
-        )
-
-    def checkpoint(self):
-        """Write the partial outputs and tell the backend (one line on stdout) that they are there."""
-        self.write_outputs("partial_", False, "")
-        self.last_checkpoint = time.perf_counter()
-        print(CHECKPOINT_LINE, flush=True)
-
-    def progress(self, stage, done, total):
-        print(f"VPPSIM_PROGRESS {stage} {done:.9g} {total:.9g}", flush=True)
-
-    def advance(self, steps):
-        # O.step() runs synchronously; O.run(n, True) polls for completion every ~40 ms, too slow for short chunks
-        for _ in range(int(steps)):
-            O.step()
-        self.particle_steps += int(steps) * int(np.count_nonzero(self.scene.alive))
-
-    def run_for(self, duration, stage, sample_interval, stop=None):
-        steps_per_sample = max(1, int(round(sample_interval / self.dt)))
-        total_steps = int(math.ceil(duration / self.dt - 1e-9))
-        done = 0
-        while done < total_steps:
-            chunk = min(steps_per_sample, total_steps - done)
-            self.advance(chunk)
-            done += chunk
-            self.recorder.sample(stage)
-            self.progress(stage, done * self.dt, duration)
-            if time.perf_counter() - self.last_checkpoint > CHECKPOINT_INTERVAL:
-                self.checkpoint()
-            if stop is not None and stop():
-                break
-        return done * self.dt
-
-    def stage(self, name, body):
-        start_wall = time.perf_counter()
-        start_iter = O.iter
-        note = body()
-        self.stages.append(
-            {
-                "name": name,
-                "steps": O.iter - start_iter,
-                "simulated_time": (O.iter - start_iter) * self.dt,
-                "wall_time": time.perf_counter() - start_wall,
-                "note": note,
-            }
-        )
-        self.checkpoint()
-
-    def run(self):
-        self.recorder.sample("build")
-        self.stages.append(
-            {"name": "build", "steps": 0, "simulated_time": 0.0, "wall_time": 0.0, "note": f"{self.scene.n_particles} particles"}
-        )
-        if self.protocol["fill"] is not None:
-            self.stage("fill", self.fill)
-        self.stage("pressurise", self.pressurise)
-        self.stage("oscillate", self.oscillate)
-
-    def put_top_plate_on(self):
-        add_walls(self.scene, include_top_plate=True)
-        self.recorder.plate_on = any(p["kind"] == TOP_PLATE for p in self.config["planes"])
-
-    def gravity(self, on):
-        newton.gravity = (0.0, 0.0, -self.protocol["gravity"] if on else 0.0)
-
-    def granules_calm(self, threshold_per_granule):
+    def granule_kinetic_energy(self):
         ids = self.scene.granule_ids
         if ids.shape[0] == 0:
-            return True
+            return 0.0
         velocity, _ = self.scene.velocities(ids)
-        energy = 0.5 * float(np.dot(self.scene.mass[ids], np.sum(velocity**2, axis=1)))
-        return energy < threshold_per_granule * ids.shape[0]
+        return 0.5 * float(np.dot(self.scene.mass[ids], np.sum(velocity**2, axis=1)))
 
-    def fill(self):
-        fill = self.protocol["fill"]
-        self.gravity(True)
-        self.hooks.start_membrane(fill["membrane_height"])
-        if self.config["fill_tube"] is not None:
-            self.hooks.start_tube(self.config["fill_tube"])
-        quiet_since = [0.0, -1]
-        sample_interval = min(self.protocol["oscillate"]["sample_interval"] * 10, fill["quiet_time"] / 10)
+    def snapshot(self):
+        return None  # particle snapshots are the Numba backend's
 
-        def full():
-            entered = int(np.count_nonzero(self.scene.entered))
-            now = O.iter * self.dt
-            if entered != quiet_since[1]:
-                quiet_since[:] = [now, entered]
-                return False
-            return now - quiet_since[0] >= fill["quiet_time"] and self.granules_calm(fill["kinetic_energy_per_granule"])
+    # -- restart ---------------------------------------------------------------------------------------
+    _PORT_STATE = ("energy_offset", "particle_steps", "plate_on", "effects")
+    _SCENE_STATE = ("alive", "entered", "wall_ids")
 
-        self.run_for(fill["max_time"], "fill", sample_interval, stop=full)
-        reached = full()
-        before = self.recorder.ledger()["energy_residual"]
-        outside = (self.scene.kind == GRANULE) & ~self.scene.entered
-        removed = self.scene.remove_granules(outside)
-        self.hooks.stop_membrane()
-        self.hooks.stop_tube()
-        # the stored energy carried away by the removed granules, the membrane and the tube is booked, so the
-        # residual stays continuous
-        self.recorder.energy_offset += self.recorder.ledger()["energy_residual"] - before
-        self.put_top_plate_on()
-        self.recorder.sample("fill")
-        kept = int(self.scene.granule_ids.shape[0])
-        criterion = "full (no granule entered for the quiet time, granules calm)" if reached else "stopped at max_time"
-        return f"{kept} granules inside, {removed} removed above the membrane; {criterion}"
+    def save(self, directory):
+        """Yade's scene by O.save (a binary archive: doubles bit for bit) and the Python side's state (the step
+        hooks, this port, the particle bookkeeping) by pickle."""
+        O.save(os.path.join(directory, "yade.bin.gz"), quiet=True)
+        state = {
+            "hooks": {name: value for name, value in vars(self.hooks).items() if name not in ("scene", "config")},
+            "port": {name: getattr(self, name) for name in self._PORT_STATE},
+            "loads": dataclasses.asdict(self._loads),
+            "scene": {name: getattr(self.scene, name) for name in self._SCENE_STATE},
+        }
+        with open(os.path.join(directory, "yade_state.pickle"), "wb") as handle:
+            pickle.dump(state, handle)
 
-    def stage_gravity(self):
-        protocol = self.protocol
-        return protocol["gravity_in_drive"] and protocol["gravity"] > 0 and self.scene.effects["gravity"]
+    def load(self, directory):
+        """Restore what :meth:`save` wrote; O.load maps the engines' labels back to their names."""
+        O.load(os.path.join(directory, "yade.bin.gz"), quiet=True)
+        with open(os.path.join(directory, "yade_state.pickle"), "rb") as handle:
+            state = pickle.load(handle)
+        vars(self.hooks).update(state["hooks"])
+        for name, value in state["port"].items():
+            setattr(self, name, value)
+        self._loads = driver.Loads(**state["loads"])
+        for name, value in state["scene"].items():
+            setattr(self.scene, name, value)
+        scene = self.scene
+        scene.states = [O.bodies[i].state if scene.alive[i] else None for i in range(scene.n_particles)]
+        scene.refresh_ids()
+        self._contacts_at = None
 
-    def pressurise(self):
-        stage = self.protocol["pressurise"]
-        self.gravity(self.stage_gravity())
-        target = stage["underpressure"] if self.scene.effects["pressure"] else 0.0
-        sample_interval = self.protocol["oscillate"]["sample_interval"] * 4
-        if stage["ramp_time"] > 0 and target != 0.0:
-            self.hooks.set_pressure_ramp(0.0, target, target / stage["ramp_time"])
-            self.run_for(stage["ramp_time"], "pressurise", sample_interval)
-        self.hooks.set_pressure_ramp(target, target, 0.0)
-        held = self.run_for(stage["hold_time"], "pressurise", sample_interval)
 
-        def equilibrium():
-            return self.recorder.kinetic_energy() < stage["hold_kinetic_energy_ratio"] * max(
-                self.recorder.elastic_energy(), 1e-300
-            )
+class ProgressLines:
+    """The driver's progress as ``VPPSIM_PROGRESS <stage> <done> <total>`` lines for the backend to relay."""
 
-        if not equilibrium() and stage["hold_max_time"] > stage["hold_time"]:
-            held += self.run_for(stage["hold_max_time"] - stage["hold_time"], "pressurise", sample_interval, stop=equilibrium)
-        reached = "equilibrium reached" if equilibrium() else "hold_max_time reached before equilibrium"
-        return f"p = {target:.6g} Pa, held {held:.4g} s; {reached}"
+    def start_stage(self, name, total, unit):
+        self.stage, self.total = name, total
 
-    def oscillate(self):
-        stage = self.protocol["oscillate"]
-        self.gravity(self.stage_gravity())
-        self.hooks.start_drive(stage["amplitude"], 2.0 * math.pi * stage["frequency"])
-        self.recorder.displacement_origin = self.recorder.top_plate_z()
-        self.recorder.sample("oscillate")
-        duration = stage["cycles"] / stage["frequency"]
-        self.run_for(duration, "oscillate", stage["sample_interval"])
-        return f"{stage['cycles']} cycles, A = {stage['amplitude']:.4g} m, f = {stage['frequency']:.4g} Hz"
+    def advance_to(self, done):
+        print(f"VPPSIM_PROGRESS {self.stage} {done:.9g} {self.total:.9g}", flush=True)
 
+    def end_stage(self):
+        pass
 
 def build_engines(scene, with_hooks):
     """The engine list of one step (see the module docstring for the order and why)."""
@@ -968,8 +857,28 @@ def write_json(path, payload):
         json.dump(payload, handle)
 
 
+def write_outputs(run, port, path, completed, failure, start_wall):
+    """The driver's histories and a summary (attributes, stage records, completion; a JSON string) as ``path``
+    (.npz), written to a temporary name and renamed, so the backend never reads half a file."""
+    summary = {
+        "completed": completed,
+        "failure": failure,
+        "stages": run.recorder.stages,
+        "stage_names": list(driver.stage_names()),
+        "wall_time": time.perf_counter() - start_wall,
+        "particle_steps": port.particle_steps,
+        "yade_version": version,
+        "threads": O.numThreads,
+        "resumed_from": run.resumed_from,
+    }
+    temporary = path + ".tmp"
+    with open(temporary, "wb") as handle:
+        np.savez(handle, summary=np.asarray(json.dumps(summary)), **run.recorder.arrays())
+    os.replace(temporary, path)
+
+
 def run_protocol(workdir, scene):
-    """Mode 'run': the stages of the protocol, histories and summary written to ``workdir``."""
+    """Mode 'run': the protocol driver on this engine, histories and summary written to ``workdir``."""
     global hooks
     hooks = StepHooks(scene, config)
     build_engines(scene, with_hooks=True)
@@ -979,14 +888,21 @@ def run_protocol(workdir, scene):
     O.trackEnergy = True
     # the top plate goes on after filling (it lies at the membrane height); the membrane is a Python load
     add_walls(scene, include_top_plate=config["protocol"]["fill"] is None)
-    recorder = Recorder(scene, hooks)
-    runner = StageRunner(scene, hooks, recorder, config, workdir)
-    completed, failure = True, ""
-    try:
-        runner.run()
-    except RunStopped as error:
-        completed, failure = False, str(error)
-    runner.write_outputs("", completed, failure)
+    port = YadePort(scene, hooks)
+    port.plate_on = bool(plate.ids)
+    start_wall = time.perf_counter()
+    geometry = driver.SceneGeometry(scene.centres, scene.centre_neighbours, scene.n_foil,
+                                    scene.bottom, None if config["cylinder"] is None else config["cylinder"]["radius"])
+
+    def partial():
+        write_outputs(run, port, os.path.join(workdir, "partial_outputs.npz"), False, "", start_wall)
+        print(CHECKPOINT_LINE, flush=True)
+
+    run = driver.ProtocolRun(port, config["protocol"], geometry, progress=ProgressLines(), on_partial=partial,
+                             restart_directory=config["restart_directory"],
+                             restart_interval=config["protocol"]["restart_interval"])
+    completed, failure = run.run()
+    write_outputs(run, port, os.path.join(workdir, "outputs.npz"), completed, failure, start_wall)
 
 
 def run_benchmark(workdir, scene):
@@ -1010,9 +926,26 @@ def run_benchmark(workdir, scene):
     )
 
 
+def import_file(name, path):
+    """Import the module file ``path`` as ``name``."""
+    specification = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(specification)
+    sys.modules[name] = module
+    specification.loader.exec_module(module)
+    return module
+
+
 workdir = os.environ["VPPSIM_YADE_WORKDIR"]
 with open(os.path.join(workdir, "run.json")) as handle:
     config = json.load(handle)
+# The protocol driver, shipped by the backend: the very module the Numba backend runs, under its own name, so
+# that stage modules written against vppsim.engine.driver import it here too.
+for package in ("vppsim", "vppsim.engine"):
+    sys.modules.setdefault(package, types.ModuleType(package)).__path__ = []
+driver = import_file("vppsim.engine.driver", os.path.join(workdir, "driver.py"))
+sys.modules["vppsim.engine"].driver = driver
+for index, stage_file in enumerate(config["stage_modules"]):
+    import_file(f"vppsim_stage_{index}", stage_file)
 yade_scene = YadeScene(dict(np.load(os.path.join(workdir, "scene.npz"))), config)
 if config["mode"] == "bench":
     run_benchmark(workdir, yade_scene)

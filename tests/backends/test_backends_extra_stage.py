@@ -1,0 +1,93 @@
+"""A stage registered from outside the driver (tests/backends/settle_stage.py) and named in the spec runs on both
+backends: registering it touched only the driver's stage list and the spec, no backend code. Both backends run
+the same driver, so they take the same steps and sample at the same instants."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vppsim.engine import driver
+from vppsim.engine.registry import get_backend
+from vppsim.errors import UserError
+from vppsim.scene.build import build_protocol, build_scene
+from vppsim.spec.load import load_spec
+from vppsim.store.dataset import result_to_dataset
+
+QUICK_STUDY = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
+SETTLE_TIME = 0.004  # s
+#: The quick envelope without granules (no fill), a short pressurise, the settle stage, one fast drive cycle.
+OVERRIDES = (
+    "granules.count=none",
+    "loading.ramp_time=0.004",
+    "loading.hold_time=0.004",
+    "loading.hold_max_time=0.008",
+    "excitation.frequency=100",
+    "excitation.cycles=1",
+    "numerics.threads=1",
+    "stages.order=[build, fill, pressurise, settle, oscillate]",
+    f"stages.options={{settle: {{duration: {SETTLE_TIME}}}}}",
+)
+
+
+@pytest.fixture(scope="module")
+def settle_stage():
+    """The settle stage's module, imported from its file (as a user's own module would be) and registered;
+    unregistered afterwards so other tests see the built-in stages only."""
+    path = Path(__file__).with_name("settle_stage.py")
+    specification = importlib.util.spec_from_file_location("vppsim_tests_settle_stage", path)
+    module = importlib.util.module_from_spec(specification)
+    sys.modules[specification.name] = module
+    specification.loader.exec_module(module)
+    yield module.SettleStage
+    driver.STAGES.pop("settle")
+    sys.modules.pop(specification.name)
+
+
+@pytest.fixture(scope="module")
+def extra_stage_runs(settle_stage, yade_backend):
+    """(numba result, yade result, time step) of the spec with the settle stage."""
+    spec = load_spec(QUICK_STUDY, OVERRIDES)
+    scene, protocol = build_scene(spec), build_protocol(spec)
+    numba = get_backend("numba").run(scene, protocol)
+    yade = yade_backend.run(scene, protocol)
+    return numba, yade, numba.attrs["time_step"]
+
+
+def test_an_unregistered_stage_or_a_wrong_order_is_refused():
+    with pytest.raises(UserError, match="unknown stage 'settle'"):
+        build_protocol(load_spec(QUICK_STUDY, OVERRIDES))
+    with pytest.raises(UserError, match="must start with build"):
+        build_protocol(load_spec(QUICK_STUDY, ("stages.order=[build, oscillate, pressurise]",)))
+
+
+@pytest.mark.yade
+def test_a_registered_stage_runs_between_pressurise_and_drive_on_both_backends(settle_stage, extra_stage_runs):
+    numba, yade, time_step = extra_stage_runs
+    settle_code = driver.stage_names().index("settle")
+    for result in (numba, yade):
+        assert result.completed, result.failure
+        assert [stage.name for stage in result.stages] == ["build", "pressurise", "settle", "oscillate"]
+        settle = result.stages[2]
+        assert settle.steps == math.ceil(SETTLE_TIME / time_step - 1e-9)
+        assert settle.note == f"settled {SETTLE_TIME:.4g} s"
+        codes = [int(code) for code in result.stage]
+        first_seen = list(dict.fromkeys(codes))
+        assert first_seen == [0, 2, settle_code, 3]
+        assert codes == sorted(codes, key=first_seen.index)  # each stage's samples in one block, in order
+        dataset = result_to_dataset(result, spec_yaml="", spec_hash="", study_name="extra", seed=1)
+        assert dataset["stage"].attrs["flag_meanings"].split()[settle_code] == "settle"
+    # one driver: the same samples at the same instants (the Numba engine sums its steps' time, Yade multiplies
+    # its step count: they differ by rounding), the same stage lengths
+    np.testing.assert_allclose(numba.time, yade.time, rtol=1e-12, atol=0.0)
+    np.testing.assert_array_equal(numba.stage, yade.stage)
+    assert [s.steps for s in numba.stages] == [s.steps for s in yade.stages]
+    # the pressure the settle stage holds is the pressurise stage's target, on both
+    for result in (numba, yade):
+        held = result.series["underpressure"][result.stage == settle_code]
+        assert np.all(held == result.series["underpressure"][result.stage == 2][-1]) and held[0] > 0
