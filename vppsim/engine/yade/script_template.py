@@ -52,7 +52,6 @@ import importlib.util
 import json
 import math
 import os
-import pickle
 import sys
 import time
 import types
@@ -762,38 +761,8 @@ class YadePort:
     def snapshot(self):
         return None  # particle snapshots are the Numba backend's
 
-    # -- restart ---------------------------------------------------------------------------------------
-    _PORT_STATE = ("energy_offset", "particle_steps", "plate_on", "effects")
-    _SCENE_STATE = ("alive", "entered", "wall_ids")
-
-    def save(self, directory):
-        """Yade's scene by O.save (a binary archive: doubles bit for bit) and the Python side's state (the step
-        hooks, this port, the particle bookkeeping) by pickle."""
-        O.save(os.path.join(directory, "yade.bin.gz"), quiet=True)
-        state = {
-            "hooks": {name: value for name, value in vars(self.hooks).items() if name not in ("scene", "config")},
-            "port": {name: getattr(self, name) for name in self._PORT_STATE},
-            "loads": dataclasses.asdict(self._loads),
-            "scene": {name: getattr(self.scene, name) for name in self._SCENE_STATE},
-        }
-        with open(os.path.join(directory, "yade_state.pickle"), "wb") as handle:
-            pickle.dump(state, handle)
-
-    def load(self, directory):
-        """Restore what :meth:`save` wrote; O.load maps the engines' labels back to their names."""
-        O.load(os.path.join(directory, "yade.bin.gz"), quiet=True)
-        with open(os.path.join(directory, "yade_state.pickle"), "rb") as handle:
-            state = pickle.load(handle)
-        vars(self.hooks).update(state["hooks"])
-        for name, value in state["port"].items():
-            setattr(self, name, value)
-        self._loads = driver.Loads(**state["loads"])
-        for name, value in state["scene"].items():
-            setattr(self.scene, name, value)
-        scene = self.scene
-        scene.states = [O.bodies[i].state if scene.alive[i] else None for i in range(scene.n_particles)]
-        scene.refresh_ids()
-        self._contacts_at = None
+    # No save/load: the script writes no restart checkpoints (the backend passes no restart directory). Yade's
+    # O.save/O.load round trip was tried and Yade 2023.02a crashed (signal 11) on the first step after O.load.
 
 
 class ProgressLines:
