@@ -85,6 +85,25 @@ def test_local_worker_death_without_retries_fails_only_that_task(local_executor,
     assert local_executor.run(sweep_tasks.square, {"after": 3})["after"].value == 9
 
 
+def test_a_task_dask_gives_up_on_as_killedworker_is_retried_here(tmp_path):
+    """Dask's own retries= skip a task that died with its worker: after allowed-failures + 1 dead workers it errs
+    with KilledWorker, retries or not. --retries covers it: a new attempt runs (here, with allowed-failures = 0,
+    after the first death), and without retries the outcome says KilledWorker. A cluster of its own, so that the
+    session's is not told to give up on tasks at once."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=":0")
+    with cluster, DaskExecutor(Client(cluster, set_as_default=False), cache_root=tmp_path / "cache") as executor:
+        retried = executor.run(sweep_tasks.die_once, {"dies": str(tmp_path / "retried")}, retries=1)["dies"]
+        assert retried.succeeded and retried.attempts == 2
+        given_up = executor.run(sweep_tasks.die_once, {"dies": str(tmp_path / "given-up")})["dies"]
+        assert not given_up.succeeded and given_up.attempts == 1
+        assert given_up.error.startswith("KilledWorker: ")
+
+
 def test_local_workers_get_private_cache_slots_and_their_thread_share(local_executor, tmp_path):
     barrier = (str(tmp_path / "barrier"), 2)
     outcomes = local_executor.run(sweep_tasks.worker_settings, {"a": barrier, "b": barrier})

@@ -11,6 +11,19 @@ the engine's runtime guard) is reported by the sweep's task as a value, so it is
 * :class:`DaskExecutor`: tasks on a Dask distributed cluster (an existing one, or a LocalCluster it starts).
   When a worker dies, the scheduler moves its tasks to other workers by itself; a task that killed several
   workers (Dask's ``KilledWorker``) or raised counts as a failed attempt here.
+
+Why the retries are counted here and not left to the libraries (checked against Python 3.11's concurrent.futures
+and distributed 2026.11):
+
+* ``concurrent.futures`` has no retries, and a ``ProcessPoolExecutor`` whose worker died is broken for good
+  (every later ``submit`` raises ``BrokenProcessPool``). Going on means a new pool, and charging an attempt only
+  to the tasks that were running — hence at most ``workers`` tasks in flight, so none was merely queued.
+* Dask's ``client.submit(..., retries=n)`` reruns a task that *raised* (the same guarantee), but a task whose
+  worker died is rerun by the scheduler without touching ``retries``, and once it has killed
+  ``distributed.scheduler.allowed-failures`` + 1 workers it errs with ``KilledWorker`` straight away, ``retries``
+  or not (``Scheduler.remove_worker``): ``--retries`` would not cover it. Nor does the client learn how many calls
+  a task took, which :attr:`TaskOutcome.attempts` (the sweep's "tries") reports. So each attempt is a new task
+  of its own key here, submitted with ``retries=0``.
 """
 
 from __future__ import annotations
@@ -103,6 +116,7 @@ class LocalProcessExecutor:
         """Call ``function`` on every value of ``arguments``; the outcomes by key (see the module docstring)."""
         if self._pool is None:
             self._pool = self._new_pool()
+        # Hand-rolled on purpose: concurrent.futures neither retries nor recovers a broken pool (module docstring).
         queue = collections.deque(arguments)
         attempts: collections.Counter[str] = collections.Counter()
         # future -> (key, generation of the pool that runs it): only a break of the current pool replaces it.
@@ -245,6 +259,8 @@ class DaskExecutor:
         attempts: collections.Counter[str] = collections.Counter()
         task_of: dict[Any, str] = {}
 
+        # Not Dask's retries=: they skip tasks that died with their worker (KilledWorker) and count no attempts
+        # (module docstring).
         def submit(key: str) -> Any:
             attempts[key] += 1
             future = self.client.submit(
