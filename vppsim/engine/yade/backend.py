@@ -139,7 +139,7 @@ def fill_tube_record(scene: Scene) -> dict[str, float] | None:
 def write_inputs(workdir: Path, scene: Scene, config: dict[str, Any]) -> Path:
     """Write ``scene.npz``, ``run.json`` and ``script.py`` into ``workdir``; returns the script's path.
 
-    ``config`` holds the mode-specific entries (mode, time_step, protocol, bench); the
+    ``config`` holds the mode-specific entries (mode, time_step, protocol, bench, restart_directory); the
     scene-derived ones are added here. The protocol driver and the module of every registered stage the protocol
     names that is not built in are copied next to the script (``stage_modules`` lists them).
     """
@@ -329,14 +329,15 @@ class YadeBackend:
         """Run ``scene`` through ``protocol`` in Yade.
 
         ``checkpoint`` receives the partial result (``completed`` False) the script writes when the driver asks
-        for one (see the script's docstring). ``restart`` is not used: a Yade run writes no restart checkpoints
-        (Yade 2023.02a crashed on the first step after O.load), so a killed Yade run starts again from zero.
+        for one (see the script's docstring); ``restart`` is the driver's restart directory (Yade's O.save and the
+        script's own state go there), from whose newest checkpoint the run resumes.
         """
         self.capabilities().check(self.name, scene.effects)
         time_step, limit = choose_time_step(scene, protocol)
         threads = self.resolve_threads(protocol)
         config = {"mode": "run", "time_step": time_step, "protocol": dataclasses.asdict(protocol),
-                  "numerics": dataclasses.asdict(protocol.numerics)}
+                  "numerics": dataclasses.asdict(protocol.numerics),
+                  "restart_directory": None if restart is None else str(Path(restart).resolve())}
         start = wallclock.perf_counter()
         with self._workdir() as workdir:
             script = write_inputs(workdir, scene, config)

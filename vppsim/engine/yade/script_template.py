@@ -52,6 +52,7 @@ import importlib.util
 import json
 import math
 import os
+import pickle
 import sys
 import time
 import types
@@ -571,6 +572,8 @@ class YadePort:
                         "pressure": self.scene_effects["pressure"], "drive": False}
         self.plate_on = False
         self.particle_steps = 0
+        self._bond_energy = (-1, 0.0)  # (O.iter, J) of the last bond energy the law summed
+        self._law_has_run = True  # False from O.load to the next step
         self.energy_offset = 0.0
         self.energy_offset = -self.stored_energy()
         self._contacts_at = None
@@ -596,6 +599,7 @@ class YadePort:
         # O.step() runs synchronously; O.run(n, True) polls for completion every ~40 ms, too slow for short chunks
         for _ in range(int(steps)):
             O.step()
+        self._law_has_run = True
         self.particle_steps += int(steps) * self.particle_count()
         loads.pressure = driver.ramp_pressure(loads.pressure, loads.pressure_rate, loads.pressure_target, steps,
                                               self.time_step)
@@ -676,12 +680,23 @@ class YadePort:
         return float(0.5 * np.dot(mass, np.sum(velocity**2, axis=1)) + 0.5 * np.dot(inertia, np.sum(spin**2, axis=1)))
 
     def elastic_energy(self):
-        energy = energy_term("elastPotential") + self.hooks.membrane_elastic + self.hooks.tube_elastic
-        # before the first step the bond law has no scene yet (and the links, built at rest, store nothing)
-        if self.scene.effects["foil_links"] and self.scene.links.shape[0] and O.iter > 0:
-            energy += bond_law.normElastEnergy() + bond_law.shearElastEnergy()
-            if config["link_law"]["bending_stiffness"] > 0.0:
-                energy += bond_law.bendingElastEnergy()
+        return (energy_term("elastPotential") + self.hooks.membrane_elastic + self.hooks.tube_elastic
+                + self.bond_energy())
+
+    def bond_energy(self):
+        """Normal, shear (and bending) energy of the foil links [J], as the bond law sums it.
+
+        The law knows its scene only once it has run: before the first step (the links, built at rest, store
+        nothing) and after O.load until the next step (the energy saved with the checkpoint, of this very
+        state) it is not asked."""
+        if not (self.scene.effects["foil_links"] and self.scene.links.shape[0] and O.iter > 0):
+            return 0.0
+        if self._bond_energy[0] == O.iter and not self._law_has_run:
+            return self._bond_energy[1]
+        energy = bond_law.normElastEnergy() + bond_law.shearElastEnergy()
+        if config["link_law"]["bending_stiffness"] > 0.0:
+            energy += bond_law.bendingElastEnergy()
+        self._bond_energy = (O.iter, energy)
         return energy
 
     def stored_energy(self):
@@ -761,8 +776,40 @@ class YadePort:
     def snapshot(self):
         return None  # particle snapshots are the Numba backend's
 
-    # No save/load: the script writes no restart checkpoints (the backend passes no restart directory). Yade's
-    # O.save/O.load round trip was tried and Yade 2023.02a crashed (signal 11) on the first step after O.load.
+    # -- restart ---------------------------------------------------------------------------------------
+    _PORT_STATE = ("energy_offset", "particle_steps", "plate_on", "effects", "_bond_energy")
+    _SCENE_STATE = ("alive", "entered", "wall_ids")
+
+    def save(self, directory):
+        """Yade's scene by O.save (a binary archive: doubles bit for bit) and the Python side's state (the step
+        hooks, this port, the particle bookkeeping) by pickle."""
+        O.save(os.path.join(directory, "yade.bin.gz"), quiet=True)
+        state = {
+            "hooks": {name: value for name, value in vars(self.hooks).items() if name not in ("scene", "config")},
+            "port": {name: getattr(self, name) for name in self._PORT_STATE},
+            "loads": dataclasses.asdict(self._loads),
+            "scene": {name: getattr(self.scene, name) for name in self._SCENE_STATE},
+        }
+        with open(os.path.join(directory, "yade_state.pickle"), "wb") as handle:
+            pickle.dump(state, handle)
+
+    def load(self, directory):
+        """Restore what :meth:`save` wrote, with this script's names of labelled objects pointed at the loaded ones."""
+        O.load(os.path.join(directory, "yade.bin.gz"), quiet=True)
+        rebind_labels()
+        with open(os.path.join(directory, "yade_state.pickle"), "rb") as handle:
+            state = pickle.load(handle)
+        vars(self.hooks).update(state["hooks"])
+        for name, value in state["port"].items():
+            setattr(self, name, value)
+        self._loads = driver.Loads(**state["loads"])
+        for name, value in state["scene"].items():
+            setattr(self.scene, name, value)
+        scene = self.scene
+        scene.states = [O.bodies[i].state if scene.alive[i] else None for i in range(scene.n_particles)]
+        scene.refresh_ids()
+        self._contacts_at = None
+        self._law_has_run = False
 
 
 class ProgressLines:
@@ -824,6 +871,19 @@ def add_walls(scene, include_top_plate):
 def write_json(path, payload):
     with open(path, "w") as handle:
         json.dump(payload, handle)
+
+
+def rebind_labels():
+    """Point this script's names of labelled engines and functors at the objects O.load created: the old ones
+    belong to the scene O.load replaced (a call on one, e.g. the bond law's energy sums, reads freed memory)."""
+    found = {}
+    for engine in O.engines:
+        found[engine.label] = engine
+        for dispatcher in ("boundDispatcher", "geomDispatcher", "physDispatcher", "lawDispatcher"):
+            for functor in getattr(getattr(engine, dispatcher, None), "functors", ()):
+                found[functor.label] = functor
+    found.pop("", None)
+    globals().update(found)
 
 
 def write_outputs(run, port, path, completed, failure, start_wall):
