@@ -61,7 +61,7 @@ def assert_same_run(first, second):
     for name in engine_state.Bodies._fields:
         a, b = getattr(first.bodies, name), getattr(second.bodies, name)
         assert np.array_equal(a, b), f"bodies.{name} differs by up to {np.max(np.abs(a - b)):.3e}"
-    assert dataclasses.astuple(first.ledger()) == dataclasses.astuple(second.ledger())
+    assert first.ledger() == second.ledger()
     assert first.contact_count() == second.contact_count()
     assert first.contacts_seen == second.contacts_seen > 0  # the granules did collide: the comparison means something
 

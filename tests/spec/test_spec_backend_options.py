@@ -51,10 +51,14 @@ def test_every_backend_has_an_options_model():
 
 
 def test_documented_defaults_are_the_backends_own():
+    from vppsim.engine.numba.backend import NumbaBackend
     from vppsim.engine.numba.simulation import PARALLEL_THRESHOLD
     from vppsim.engine.yade.backend import YadeBackend
 
     assert NumbaOptions().parallel_threshold == PARALLEL_THRESHOLD
+    numba_constructor = inspect.signature(NumbaBackend.__init__).parameters
+    assert set(NumbaOptions.model_fields) == set(numba_constructor) - {"self"}
+    assert numba_constructor["parallel_threshold"].default == PARALLEL_THRESHOLD
     constructor = inspect.signature(YadeBackend.__init__).parameters
     assert set(YadeOptions.model_fields) == set(constructor) - {"self"}
     for name, field in YadeOptions.model_fields.items():
@@ -68,8 +72,8 @@ def test_get_backend_passes_only_the_options_written():
     tuned = get_backend("numba", {"parallel_threshold": 10})
 
     assert (yade.threads, yade.timeout, yade.executable, yade.keep_workdir) == (2, 30.0, "yade", None)
-    assert numba.options == {}
-    assert tuned.options == {"parallel_threshold": 10}
+    assert numba.parallel_threshold == NumbaOptions().parallel_threshold
+    assert tuned.parallel_threshold == 10
 
 
 @pytest.mark.parametrize(

@@ -8,9 +8,13 @@ test folder asks first.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import xarray as xr
 
@@ -38,6 +42,21 @@ TINY_OVERRIDES: tuple[str, ...] = (
 def vppsim_command(results_root: Path, *overrides: str, study: Path = QUICK_STUDY) -> list[str]:
     """argv of `vppsim run STUDY --out RESULTS_ROOT --no-progress OVERRIDES...`."""
     return [str(VPPSIM), "run", str(study), "--out", str(results_root), "--no-progress", *overrides]
+
+
+def stop_when(process: subprocess.Popen, look: Callable[[], Any], wait: float) -> Any:
+    """Let ``process`` run in 50 ms windows and keep it stopped (SIGSTOP) while ``look()`` inspects its files;
+    return the first value of ``look()`` that is not None, with the process left stopped, or None when the
+    process ended or ``wait`` seconds passed first. What is found is then a state the process cannot run past
+    before the caller acts, however the machine is loaded."""
+    deadline = time.monotonic() + wait
+    found = None
+    while found is None and process.poll() is None and time.monotonic() < deadline:
+        process.send_signal(signal.SIGCONT)
+        time.sleep(0.05)
+        process.send_signal(signal.SIGSTOP)
+        found = look()
+    return found
 
 
 def run_environment() -> dict[str, str]:

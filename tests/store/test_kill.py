@@ -7,7 +7,6 @@ import json
 import shutil
 import signal
 import subprocess
-import time
 
 import netCDF4
 import pytest
@@ -70,16 +69,9 @@ def test_sigkill_leaves_earlier_runs_intact_and_a_readable_partial_that_a_rerun_
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                env=real_runs.run_environment(), cwd=real_runs.REPOSITORY)
     try:
-        # The run advances only while this loop sleeps: it is stopped (SIGSTOP) whenever the directory is looked
-        # at, so a checkpoint found is one the run cannot finish past before the kill, however the machine is
-        # loaded. A run that finished inside one 50 ms window would fail the test, not pass it by luck.
-        deadline = time.monotonic() + CHECKPOINT_WAIT
-        partial = None
-        while partial is None and process.poll() is None and time.monotonic() < deadline:
-            process.send_signal(signal.SIGCONT)
-            time.sleep(0.05)
-            process.send_signal(signal.SIGSTOP)
-            partial = checkpoint_with_samples(earlier.parent, {earlier.name})
+        # A run that finished inside one 50 ms window would fail the test, not pass it by luck.
+        partial = real_runs.stop_when(process, lambda: checkpoint_with_samples(earlier.parent, {earlier.name}),
+                                      CHECKPOINT_WAIT)
         assert partial is not None, "no checkpoint with samples appeared before the run ended or the wait ran out"
         assert process.poll() is None, "the run finished within one 50 ms window after its checkpoint"
         process.send_signal(signal.SIGKILL)

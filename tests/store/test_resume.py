@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -40,21 +39,20 @@ def checkpoint_inside(run_directory: Path, stage: str) -> dict | None:
     return position if inside else None
 
 
-def kill_inside(command: list[str], environment: dict, cwd: Path, study_directory: Path, stage: str) -> dict:
-    """Start ``command``, SIGKILL it once a restart checkpoint inside ``stage`` exists; return its position.
+def kill_inside(real_runs, command: list[str], study_directory: Path, stage: str) -> dict:
+    """Start ``command``, SIGKILL it once a restart checkpoint inside ``stage`` exists; return its position."""
 
-    The run advances only while this loop sleeps (it is stopped whenever its files are looked at), so the
-    checkpoint found is one it cannot finish past before the kill."""
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=environment, cwd=cwd)
+    def look() -> dict | None:
+        for directory in study_directory.glob("*") if study_directory.exists() else ():
+            position = checkpoint_inside(directory, stage)
+            if position is not None:
+                return position
+        return None
+
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               env=real_runs.run_environment(), cwd=real_runs.REPOSITORY)
     try:
-        deadline = time.monotonic() + CHECKPOINT_WAIT
-        position = None
-        while position is None and process.poll() is None and time.monotonic() < deadline:
-            process.send_signal(signal.SIGCONT)
-            time.sleep(0.05)
-            process.send_signal(signal.SIGSTOP)
-            for directory in study_directory.glob("*") if study_directory.exists() else ():
-                position = position or checkpoint_inside(directory, stage)
+        position = real_runs.stop_when(process, look, CHECKPOINT_WAIT)
         assert position is not None, f"no restart checkpoint inside the {stage} appeared before the run ended"
         process.send_signal(signal.SIGKILL)
         process.wait(timeout=30)
@@ -62,7 +60,6 @@ def kill_inside(command: list[str], environment: dict, cwd: Path, study_director
         if process.poll() is None:
             process.kill()
             process.wait()
-        process.stderr.close()
     assert process.returncode == -signal.SIGKILL
     return position
 
@@ -87,7 +84,7 @@ def test_a_run_killed_in_a_stage_resumes_from_its_checkpoint_bit_identically(rea
 
     root = tmp_path / "killed"
     command = real_runs.vppsim_command(root, *overrides)
-    position = kill_inside(command, environment, real_runs.REPOSITORY, root / reference.parent.name, stage)
+    position = kill_inside(real_runs, command, root / reference.parent.name, stage)
     killed = root / reference.parent.name / reference.name
     with xr.open_dataset(killed / RUN_FILE) as partial:
         assert partial.attrs["completed"] == 0

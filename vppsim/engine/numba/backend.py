@@ -19,7 +19,6 @@ from vppsim.engine import driver
 from vppsim.engine.backend import Capabilities, CheckpointSink, StageProgress, choose_time_step, scene_geometry
 from vppsim.engine.numba.simulation import PARALLEL_THRESHOLD, Simulation, SimulationUnstable
 from vppsim.engine.result import RunResult
-from vppsim.errors import UserError
 from vppsim.scene.protocol import Protocol
 from vppsim.scene.scene import EffectSet, Motion, ParticleKind, Scene, WallKind
 
@@ -29,14 +28,10 @@ class NumbaBackend:
 
     name = "numba"
 
-    def __init__(self, **options) -> None:
-        unknown = set(options) - {"parallel_threshold"}
-        if unknown:
-            raise UserError(
-                f"unknown option(s) {sorted(unknown)} for backend 'numba'; it accepts: parallel_threshold "
-                f"(particles above which kernels run in parallel)."
-            )
-        self.options = options
+    def __init__(self, parallel_threshold: int = PARALLEL_THRESHOLD) -> None:
+        """``parallel_threshold``: particles from which the kernels run in parallel (the spec's options are
+        checked against :mod:`vppsim.engine.options` before they get here)."""
+        self.parallel_threshold = parallel_threshold
 
     def capabilities(self) -> Capabilities:
         return Capabilities(
@@ -49,7 +44,7 @@ class NumbaBackend:
 
     def port(self, scene: Scene, protocol: Protocol) -> NumbaPort:
         """A fresh engine port of ``scene`` with the protocol's numerics (the time step checked)."""
-        return NumbaPort(scene, protocol, int(self.options.get("parallel_threshold", PARALLEL_THRESHOLD)))
+        return NumbaPort(scene, protocol, self.parallel_threshold)
 
     def run(
         self,
@@ -152,8 +147,6 @@ class NumbaPort:
 
     def set_effects(self, **flags: bool) -> None:
         self.sim.set_effects(dataclasses.replace(self.scene.effects, **flags))
-        if flags.get("fill_tube"):
-            self.sim.put_up_fill_tube()
 
     def set_top_plate(self, on: bool) -> None:
         if WallKind.TOP_PLATE in self._planes:
@@ -171,7 +164,7 @@ class NumbaPort:
         return removed
 
     def ledger(self) -> dict[str, float]:
-        return dataclasses.asdict(self.sim.ledger())
+        return self.sim.ledger()._asdict()
 
     def particles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         b = self.sim.bodies

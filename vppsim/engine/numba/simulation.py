@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
+from collections import namedtuple
 import os
 
 import numba
 import numpy as np
 
-from vppsim.engine.driver import Loads, ramp_pressure
+from vppsim.engine.driver import LEDGER_NAMES, Loads, ramp_pressure
 from vppsim.engine.numba import state as engine_state
 from vppsim.engine.numba.neighbours import build_pairs, empty_pairs
 from vppsim.engine.numba.step import FINISHED, OVERLAP_GUARD, REBUILD_NEIGHBOURS, build_advance
@@ -32,18 +32,8 @@ class SimulationUnstable(RuntimeError):
     """The runtime guard stopped the run; the message names the likely cause and the fix."""
 
 
-@dataclasses.dataclass
-class Ledger:
-    """Energy ledger (J). Cumulative works and dissipations since the simulation began."""
-
-    kinetic_energy: float
-    elastic_energy: float
-    friction_dissipation: float
-    damping_dissipation: float
-    gravity_work: float
-    pressure_work: float
-    drive_work: float
-    energy_residual: float
+#: Energy ledger (J): cumulative works and dissipations since the simulation began, under the driver's names.
+Ledger = namedtuple("Ledger", LEDGER_NAMES)
 
 
 class Simulation:
@@ -106,14 +96,6 @@ class Simulation:
 
     def move_wall(self, wall: int, point: np.ndarray) -> None:
         self.walls.point[wall] = point
-
-    def put_up_fill_tube(self) -> None:
-        """Put the scene's fill tube up as the cylinder wall (granules only), for the fill stage."""
-        tube = self.scene.fill_tube
-        # math.tan, not np.tan: the two may differ in the last bit, and the tube's law has always used math.tan
-        self.walls.cylinder[:] = (
-            tube.radius, tube.young_modulus, tube.poisson_ratio, math.tan(tube.friction_angle), 1.0
-        )
 
     def remove_cylinder(self) -> None:
         """Take the cylinder away (the fill tube after filling), clearing its contact slots and history.
@@ -278,7 +260,10 @@ class Simulation:
         kinetic = self.kinetic_energy()
         elastic = self.elastic_energy()
         residual = gravity + pressure + drive - (kinetic + elastic + self._energy_offset) - friction - damping
-        return Ledger(kinetic, elastic, friction, damping, gravity, pressure, drive, residual)
+        return Ledger(
+            kinetic_energy=kinetic, elastic_energy=elastic, friction_dissipation=friction, damping_dissipation=damping,
+            gravity_work=gravity, pressure_work=pressure, drive_work=drive, energy_residual=residual,
+        )
 
     def remove_particles(self, remove: np.ndarray) -> int:
         """Delete the particles where ``remove`` (N,) is True (granules left above the membrane after filling).

@@ -8,6 +8,7 @@ C pressure centres, W plane walls.
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 from typing import NamedTuple
 
@@ -236,6 +237,11 @@ def make_walls(scene: Scene) -> Walls:
     if scene.cylinder is not None:
         cyl = scene.cylinder
         cylinder[:] = (cyl.radius, cyl.young_modulus, cyl.poisson_ratio, np.tan(cyl.friction_angle), 0.0)
+    elif scene.fill_tube is not None:
+        # the fill tube stands from t = 0 until the fill ends (granules only); math.tan, not np.tan: the two may
+        # differ in the last bit, and the tube's law has always used math.tan
+        tube = scene.fill_tube
+        cylinder[:] = (tube.radius, tube.young_modulus, tube.poisson_ratio, math.tan(tube.friction_angle), 1.0)
     return Walls(
         point=np.array([p.point for p in planes], dtype=np.float64).reshape(w, 3),
         normal=np.array([p.normal for p in planes], dtype=np.float64).reshape(w, 3),
