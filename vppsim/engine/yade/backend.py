@@ -169,7 +169,7 @@ def write_inputs(workdir: Path, scene: Scene, config: dict[str, Any]) -> Path:
     cylinder = scene.cylinder
     shutil.copyfile(driver.__file__, workdir / "driver.py")
     stage_modules = []
-    for index, source in enumerate(driver.stage_modules(config.get("protocol", {}).get("stages") or ())):
+    for index, source in enumerate(driver.stage_modules((config.get("protocol") or {}).get("stages") or ())):
         stage_modules.append(str(workdir / f"stage_{index}.py"))
         shutil.copyfile(source, stage_modules[-1])
     full_config = {
