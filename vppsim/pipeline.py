@@ -7,7 +7,7 @@ from pathlib import Path
 
 import xarray as xr
 
-from vppsim import __version__
+from vppsim.sources import engine_version
 from vppsim.analysis.inertia import inertial_number
 from vppsim.analysis.loops import LoopDataError, add_cycle_metrics
 from vppsim.engine.backend import StageProgress
@@ -38,8 +38,8 @@ def _with_cycle_metrics(dataset: xr.Dataset) -> xr.Dataset:
 
 
 def run_identifier(spec: StudySpec, backend_name: str | None = None) -> str:
-    """Content address of the run a spec asks for (spec hash, backend, engine version)."""
-    return run_id(spec_hash(spec), backend_name or spec.backend.name, __version__)
+    """Content address of the run a spec asks for (spec hash, backend, vppsim version and physics digest)."""
+    return run_id(spec_hash(spec), backend_name or spec.backend.name, engine_version())
 
 
 def run_study(
@@ -69,7 +69,7 @@ def run_study(
         spec_hash=spec_hash(spec),
         seed=spec.numerics.seed,
         backend=backend.name,
-        engine_version=__version__,
+        engine_version=engine_version(),
         force=force,
         restart=restart,
     ) as writer:

@@ -9,7 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from vppsim import __version__
+from vppsim.sources import engine_version
 from vppsim.spec.load import dump_spec, spec_hash
 from vppsim.store.runs import RunWriter
 from vppsim.sweep import tiny_study
@@ -64,7 +64,7 @@ def open_writer(results_root: Path | str, spec) -> RunWriter:
         spec_hash=spec_hash(spec),
         seed=spec.numerics.seed,
         backend=spec.backend.name,
-        engine_version=__version__,
+        engine_version=engine_version(),
     )
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from vppsim import __version__
+from vppsim.sources import engine_version
 from vppsim.engine import driver
 from vppsim.engine.backend import Capabilities, CheckpointSink, StageProgress, choose_time_step, scene_geometry
 from vppsim.engine.numba.simulation import PARALLEL_THRESHOLD, Simulation, SimulationUnstable
@@ -92,7 +92,7 @@ class NumbaPort:
         oscillate = protocol.oscillate
         self.attrs = {
             "backend": "numba",
-            "engine_version": __version__,
+            "engine_version": engine_version(),
             "numba_version": numba.__version__,
             "time_step": self.time_step,
             "time_step_limit": self.time_step_limit,

@@ -23,6 +23,8 @@ from pathlib import Path
 import numba
 import numpy as np
 
+from vppsim.sources import source_digest
+
 _PACKAGE = Path(__file__).resolve().parent
 
 #: The protocol driver: the loop compiles its pressure ramp.
@@ -30,12 +32,7 @@ _DRIVER = _PACKAGE.parent / "driver.py"
 
 
 def _source_digest() -> str:
-    digest = hashlib.sha1()
-    for path in [*sorted(_PACKAGE.rglob("*.py")), _DRIVER]:
-        content = path.read_bytes()
-        digest.update(f"{path.relative_to(_PACKAGE.parent)}\0{len(content)}\0".encode())
-        digest.update(content)
-    return digest.hexdigest()[:12]
+    return source_digest([*_PACKAGE.rglob("*.py"), _DRIVER], _PACKAGE.parent)
 
 
 #: Digest of every source file of the compiled engine (this package), part of every variant's cache name.

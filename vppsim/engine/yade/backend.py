@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from vppsim import __version__
+from vppsim.sources import engine_version
 from vppsim.engine.backend import Capabilities, CheckpointSink, StageProgress, UnsupportedEffect, choose_time_step
 from vppsim.engine import driver
 from vppsim.engine.result import RunResult
@@ -359,7 +359,7 @@ class YadeBackend:
         summary = json.loads(histories.pop("summary").item())
         attrs = {
             "backend": self.name,
-            "engine_version": __version__,
+            "engine_version": engine_version(),
             "yade_version": summary["yade_version"],
             "time_step": time_step,
             "time_step_limit": limit,
