@@ -276,12 +276,15 @@ class FillStage(Stage):
 
 
 def after_fill_effects(run, drive):
-    """The switches of every stage after the fill: gravity only when it stays on in the drive."""
+    """The switches of every stage after the fill: gravity only when it stays on in the drive, acting on the
+    physical masses. Mass scaling S multiplies every mass (inertia); the weight stays the physical one, m g / S
+    on the scaled mass m. (The fill pours with weight and inertia scaled alike, which only sets how fast the
+    granules fall: the packing it leaves at rest does not remember the inertia it fell with.)"""
     protocol = run.protocol
     gravity = protocol["gravity_in_drive"] and protocol["gravity"] > 0 and run.port.scene_effects["gravity"]
     run.set_stage_effects(gravity=gravity, fill_membrane=False, fill_tube=False,
                           pressure=run.port.scene_effects["pressure"], drive=drive)
-    run.port.set_loads(gravity_z=-protocol["gravity"] if gravity else 0.0)
+    run.port.set_loads(gravity_z=-protocol["gravity"] / protocol.get("mass_scaling", 1.0) if gravity else 0.0)
 
 
 class PressuriseStage(Stage):

@@ -210,6 +210,7 @@ def build_protocol(spec: StudySpec) -> Protocol:
             max_overlap_ratio=numerics.max_overlap_ratio,
         ),
         restart_interval=spec.output.restart_interval,
+        mass_scaling=spec.numerics.mass_scaling,
         stages=_stage_order(spec),
         stage_options={name: dict(parameters) for name, parameters in spec.stages.options.items()},
     )

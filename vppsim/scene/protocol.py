@@ -68,3 +68,5 @@ class Protocol:
     stage_options: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
     #: s of wall time between restart checkpoints within a stage (one is written at every stage end too)
     restart_interval: float = 120.0
+    #: the factor every mass carries (numerics.mass_scaling): after the fill, gravity acts on the physical mass
+    mass_scaling: float = 1.0

@@ -181,9 +181,10 @@ class NumericsSpec(_Section):
         100.0,
         ge=1,
         description=(
-            "All densities x this (raises the critical step by its square root). CHOICE: 100, for speed; it adds "
-            "inertia that overstates E_d by ~80 % on the quick study, 10 is within 1.2 % of the physical densities "
-            "(README 'Accuracy and cost')."
+            "All densities x this: inertia only (raises the critical step by its square root); the weight stays "
+            "the physical one after the fill (gravity acts on mass / this). CHOICE: 100, for speed; it adds "
+            "inertia that overstated E_d by ~80 % on the quick study when the weight was scaled too (README "
+            "'Accuracy and cost', measured before the weight became physical)."
         ),
     )
     time_scaling: float = Field(
