@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from vppsim.analysis.loops import loop_area, oscillation_samples
 from vppsim.engine.result import STAGE_CODES
 from vppsim.pipeline import run_study
 from vppsim.spec.load import load_spec
@@ -83,15 +84,31 @@ def test_no_granule_escapes_at_009_mpa(reduced_runs):
     assert volume[stage_mask(dataset, "oscillate")][0] < volume[stage_mask(dataset, "fill")][-1]
 
 
+def sampling_yardstick(dataset: xr.Dataset) -> np.ndarray:
+    """Per cycle, how much the sampled loop area moves when every other sample is dropped [J]: the scale of the
+    trapezoidal rule's error on this run's own force history (a loose packing rattles between samples)."""
+    samples = oscillation_samples(dataset)
+    time = samples["time"].values
+    displacement, force = samples["displacement"].values, samples["force"].values
+    moves = []
+    for start, end in zip(dataset["cycle_start_time"].values, dataset["cycle_end_time"].values):
+        inside = (time >= start) & (time <= end)
+        x, f = displacement[inside], force[inside]
+        moves.append(abs(loop_area(x, f) - loop_area(x[::2], f[::2])))
+    return np.asarray(moves)
+
+
 @pytest.mark.parametrize("underpressure", REDUCED_PRESSURES, ids=["0 MPa", "0.09 MPa"])
 def test_loops_are_closed_with_positive_area(reduced_runs, underpressure):
-    """Every cycle: ∮ F dx > 0, and the loop area equals the ledger's drive work over the cycle within 3 %."""
+    """Every cycle: ∮ F dx > 0, and the sampled loop area equals the ledger's exact drive work over the cycle
+    within 3 % or within what halving the sampling moves the area by, whichever is larger."""
     dataset = reduced_runs[underpressure]
     dissipated = dataset["dissipated_energy"].values
     drive_work = dataset["cycle_drive_work"].values
     assert dissipated.size == 2
     assert np.all(dissipated > 0.0)
-    np.testing.assert_allclose(dissipated, drive_work, rtol=0.03)
+    bound = np.maximum(0.03 * np.abs(drive_work), sampling_yardstick(dataset))
+    assert np.all(np.abs(dissipated - drive_work) <= bound), (dissipated, drive_work, bound)
 
 
 @pytest.mark.parametrize("underpressure", REDUCED_PRESSURES, ids=["0 MPa", "0.09 MPa"])
