@@ -1,7 +1,8 @@
 """The Yade backend resumes too: a run killed (with its Yade process) in its drive and run again with the same
 restart directory goes on from the driver's last checkpoint (Yade's O.save + the script's own state), and ends
-with the histories of an uninterrupted run: bit for bit, but for the sums Yade forms over its interactions (the
-bond law's energies), which O.load may add in another order (:data:`SUMMED_BY_YADE`)."""
+with the histories of an uninterrupted run: the samples before the checkpoint bit for bit, those after to a
+rounding-level tolerance (:data:`ROUNDING`). O.load rebuilds Yade's interaction container, whose order its
+sums (the bond law's energies, the forces on a body) may take in another order than the uninterrupted run."""
 
 from __future__ import annotations
 
@@ -40,10 +41,11 @@ spec = load_spec(sys.argv[1], sys.argv[3:])
 YadeBackend(threads=1).run(build_scene(spec), build_protocol(spec), restart=sys.argv[2])
 """
 CHECKPOINT_WAIT = 300.0  # s
-#: Histories holding a sum Yade forms over its interaction container, whose order O.load may change: the bond
-#: law's energies. Measured here: 1 sample of 261 off by one rounding (2e-16 relative) in the elastic energy and
-#: the residual made from it; every other history, the trajectory included, bit for bit.
-SUMMED_BY_YADE = {"elastic_energy", "energy_residual"}
+#: Largest difference after the resume, relative to the history's largest magnitude. Measured on this (foil
+#: only, not chaotic) scene: 1 sample of 261 off by one rounding in the elastic energy (2e-16), every other
+#: history bit for bit; with the drive undamped (a variant tried) the force differed by up to 2e-13 from the
+#: 39th sample after the resume on.
+ROUNDING = 1e-9
 
 
 def oscillate_checkpoint(restart: Path) -> dict | None:
@@ -87,8 +89,6 @@ def test_a_killed_yade_run_resumes_from_its_checkpoint(yade_backend, tmp_path):
     for name in HISTORY_NAMES:
         # the samples before the checkpoint come back from the recorder as they were
         np.testing.assert_array_equal(resumed.series[name][before], uninterrupted.series[name][before], name)
-        if name in SUMMED_BY_YADE:
-            np.testing.assert_allclose(resumed.series[name], uninterrupted.series[name], rtol=1e-12, atol=0.0,
-                                       err_msg=name)
-        else:
-            np.testing.assert_array_equal(resumed.series[name], uninterrupted.series[name], name)
+        scale = float(np.max(np.abs(uninterrupted.series[name]))) or 1.0
+        np.testing.assert_allclose(resumed.series[name], uninterrupted.series[name], rtol=0.0,
+                                   atol=ROUNDING * scale, err_msg=name)
