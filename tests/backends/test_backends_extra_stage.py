@@ -91,3 +91,27 @@ def test_a_registered_stage_runs_between_pressurise_and_drive_on_both_backends(s
     for result in (numba, yade):
         held = result.series["underpressure"][result.stage == settle_code]
         assert np.all(held == result.series["underpressure"][result.stage == 2][-1]) and held[0] > 0
+
+
+@pytest.mark.yade
+def test_the_fixed_side_force_agrees_between_backends(extra_stage_runs):
+    """force_fixed (the damper's force on its fixed rings) of the foil-only run, Numba against Yade: both
+    backends integrate the same laws on this deterministic (granule-free) path, so the histories agree to the
+    1 % that bounds the backends' other comparisons, and so do their quasi-static indicators (the light foil net
+    at 100 Hz is far from quasi-static: the fixed side sees about 0.2 of the peak force less than the drive)."""
+    from vppsim.analysis.loops import cycle_metrics_from_arrays
+
+    numba, yade, _ = extra_stage_runs
+    reference = numba.series["force_fixed"]
+    assert np.max(np.abs(reference)) > 0.0
+    assert np.max(np.abs(yade.series["force_fixed"] - reference)) <= 0.01 * np.max(np.abs(reference))
+    indicators = []
+    for result in (numba, yade):
+        drive = result.stage == 3
+        metrics = cycle_metrics_from_arrays(
+            result.time[drive], result.series["displacement"][drive], result.series["force"][drive],
+            frequency=100.0, fixed_force=result.series["force_fixed"][drive],
+        )
+        indicators.append(metrics["quasi_static_indicator"].values)
+    assert np.all(np.isfinite(indicators[0])) and np.all(indicators[0] > 0.0)
+    np.testing.assert_allclose(indicators[1], indicators[0], rtol=0.1)

@@ -56,6 +56,9 @@ def test_a_column_at_rest_under_mass_scaling_weighs_its_physical_weight():
     on_plate = float(sim.walls.force_on_particle[:, 0, 2].sum())  # the plate pushes the stack up
     assert np.abs(sim.bodies.position[:, :2]).max() == 0.0  # the stack stayed a stack
     assert abs(on_plate - physical_weight) <= 1e-3 * physical_weight, on_plate / physical_weight
+    # the fixed side's history records the same: the stack presses the plate down by its weight
+    assert abs(run.recorder.rows["force_fixed"][-1] + physical_weight) <= 1e-3 * physical_weight
+    assert abs(sim.fixed_reaction() + on_plate) <= 1e-12 * physical_weight
     # the gravity work books the physical weight too: W x (the stack's settlement), within the same 1e-3
     settlement = float(np.sum(positions[:, 2] - sim.bodies.position[:, 2]))
     gravity_work = float(sim.bodies.gravity_work.sum())

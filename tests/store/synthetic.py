@@ -92,6 +92,7 @@ def synthetic_run_result(
     series = {
         "displacement": displacement,
         "force": force,
+        "force_fixed": force,  # a massless quasi-static sample: the fixed side carries what the drive applies
         "underpressure": underpressure_history,
         "envelope_volume": envelope_volume,
         "contacts": np.where(stage >= STAGE_CODES["fill"], 4000.0 + underpressure_history / 100.0, 0.0),

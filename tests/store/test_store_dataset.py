@@ -9,7 +9,7 @@ import xarray as xr
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from vppsim.engine.result import HISTORY_VARIABLES, STAGE_NAMES, RunResult, StageRecord
+from vppsim.engine.result import HISTORY_VARIABLES, LATER_HISTORIES, STAGE_NAMES, RunResult, StageRecord
 from vppsim.store.dataset import (
     RESERVED_ATTRIBUTES,
     DatasetSchemaError,
@@ -62,6 +62,23 @@ def test_files_open_without_vppsim(synthetic, tmp_path):
         assert plain["stage_name"][0] == "build"
     with xr.open_dataset(path) as opened:
         assert opened["time"].dtype == np.float64  # "s" is not decoded to timedeltas
+
+
+def test_a_run_file_of_an_older_version_reads_back_without_the_later_histories(synthetic):
+    """run.nc of a vppsim before force_fixed existed: read back with NaN there, and its loops keep every metric
+    but the quasi-static indicator, which is NaN."""
+    from vppsim.analysis.loops import cycle_metrics
+
+    older = to_dataset(synthetic.synthetic_run_result()).drop_vars(sorted(LATER_HISTORIES))
+    result = dataset_to_result(older)
+    assert all(np.isnan(result.series[name]).all() for name in LATER_HISTORIES)
+    metrics = cycle_metrics(older)
+    assert np.isnan(metrics["quasi_static_indicator"].values).all()
+    assert np.isfinite(metrics["dissipated_energy"].values).all()
+    # the same run with force_fixed = force (a massless quasi-static sample) has the indicator 0
+    assert np.all(cycle_metrics(to_dataset(synthetic.synthetic_run_result()))["quasi_static_indicator"].values == 0.0)
+    with pytest.raises(DatasetSchemaError, match="force"):
+        dataset_to_result(older.drop_vars("force"))
 
 
 def test_missing_history_or_attribute_is_a_schema_error(synthetic):

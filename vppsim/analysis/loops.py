@@ -51,6 +51,11 @@ CYCLE_VARIABLES: dict[str, tuple[str, str]] = {
     "equivalent_viscous_damping": ("N s m-1", "dissipated_energy / (pi angular_frequency amplitude^2)"),
     "ledger_dissipated_energy": ("J", "friction plus local-damping dissipation over the cycle (energy ledger)"),
     "cycle_drive_work": ("J", "work done by the drive over the cycle (energy ledger)"),
+    "quasi_static_indicator": (
+        "1",
+        "largest |force - force_fixed| over the cycle / peak_force: 0 when the fixed side carries what the drive "
+        "applies (a quasi-static drive, weight aside); NaN without force_fixed",
+    ),
 }
 
 #: Metrics averaged over the steady cycles by :func:`steady_state_statistics` and :func:`summary`.
@@ -208,6 +213,18 @@ def _increment(time: np.ndarray, cumulative: np.ndarray | None, start: float, en
     return float(np.interp(end, time, cumulative) - np.interp(start, time, cumulative))
 
 
+def _quasi_static_indicator(
+    time: np.ndarray, force: np.ndarray, fixed_force: np.ndarray | None, start: float, end: float
+) -> float:
+    """max |F_driven - F_fixed| / max |F_driven| over the samples of the cycle (start, end); NaN without F_fixed
+    or when it is not finite (a run.nc of an older vppsim)."""
+    if fixed_force is None or not np.all(np.isfinite(fixed_force)):
+        return math.nan
+    _, (driven, fixed) = _window(time, [force, fixed_force], start, end)
+    peak = float(np.abs(driven).max())
+    return float(np.abs(driven - fixed).max()) / peak if peak > 0 else math.nan
+
+
 def steady_state_start(
     dissipated_energy: np.ndarray,
     *,
@@ -237,6 +254,7 @@ def cycle_metrics_from_arrays(
     frequency: float | None = None,
     ledger_dissipation: np.ndarray | None = None,
     drive_work: np.ndarray | None = None,
+    fixed_force: np.ndarray | None = None,
     relative_tolerance: float = DEFAULT_STEADY_TOLERANCE,
     minimum_steady_cycles: int = DEFAULT_MINIMUM_STEADY_CYCLES,
 ) -> xr.Dataset:
@@ -244,7 +262,8 @@ def cycle_metrics_from_arrays(
 
     ``time``, ``displacement``, ``force``: (T,) series in s, m, N. ``ledger_dissipation`` (T,) cumulative
     friction + damping dissipation [J] and ``drive_work`` (T,) cumulative drive work [J] are optional; without
-    them the ledger variables are NaN. ``frequency`` [Hz] is estimated when None. Variables are those of
+    them the ledger variables are NaN. ``fixed_force`` (T,) [N], the damper's force on its fixed side, gives the
+    quasi-static indicator (NaN without it). ``frequency`` [Hz] is estimated when None. Variables are those of
     :data:`CYCLE_VARIABLES` plus ``steady`` (0/1 flag; its attributes say whether a steady state was reached).
     """
     time = _as_float_array(time, "time")
@@ -262,6 +281,7 @@ def cycle_metrics_from_arrays(
     boundaries = cycle_boundaries(time, displacement, frequency=frequency)
     cumulative_dissipation = None if ledger_dissipation is None else _as_float_array(ledger_dissipation, "ledger")
     cumulative_drive_work = None if drive_work is None else _as_float_array(drive_work, "drive_work")
+    on_fixed_side = None if fixed_force is None else _as_float_array(fixed_force, "fixed_force")
 
     rows: dict[str, list[float]] = {name: [] for name in CYCLE_VARIABLES}
     for start, end in zip(boundaries[:-1], boundaries[1:]):
@@ -297,6 +317,7 @@ def cycle_metrics_from_arrays(
             else math.nan,
             "ledger_dissipated_energy": _increment(time, cumulative_dissipation, start, end),
             "cycle_drive_work": _increment(time, cumulative_drive_work, start, end),
+            "quasi_static_indicator": _quasi_static_indicator(time, force, on_fixed_side, start, end),
         }
         for name, value in values.items():
             rows[name].append(float(value))
@@ -395,6 +416,7 @@ def cycle_metrics(
         frequency=frequency if frequency is not None else drive_frequency(dataset),
         ledger_dissipation=ledger,
         drive_work=samples["drive_work"].values if "drive_work" in samples.variables else None,
+        fixed_force=samples["force_fixed"].values if "force_fixed" in samples.variables else None,
         relative_tolerance=relative_tolerance,
         minimum_steady_cycles=minimum_steady_cycles,
     )

@@ -46,6 +46,7 @@ LEDGER_NAMES = (
 HISTORY_NAMES = (
     "displacement",
     "force",
+    "force_fixed",
     "underpressure",
     "envelope_volume",
     "contacts",
@@ -174,7 +175,7 @@ class EnginePort:
     updates ``pressure`` along :func:`ramp_pressure` as it advances; ``set_effects(**flags)`` with the stage's
     switches (gravity, fill_membrane, fill_tube, pressure, drive); ``scene_effects`` (dict of the scene's
     EffectSet); ``ledger()`` ({name: J} of :data:`LEDGER_NAMES`); ``particles()`` ((N, 3) positions, (N,) radii,
-    (N,) bool granule mask of the particles present); ``drive_reaction()`` [N]; ``contacts()`` (count, largest
+    (N,) bool granule mask of the particles present); ``drive_reaction()`` and ``fixed_reaction()`` [N]; ``contacts()`` (count, largest
     overlap / smaller radius); ``top_plate_z()`` [m]; ``granule_kinetic_energy()`` [J], ``entered_granules()``;
     ``set_top_plate(on)``; ``end_fill()`` (remove the granules left above the membrane, take the tube and membrane away, put the top
     plate on; returns how many went); ``snapshot()`` (a dict of arrays, or None when unsupported);
@@ -548,6 +549,7 @@ class ProtocolRun:
         row = {
             "displacement": top - self.recorder.displacement_origin if stage_name == "oscillate" else 0.0,
             "force": port.drive_reaction(),
+            "force_fixed": port.fixed_reaction(),
             "underpressure": port.loads()["pressure"],
             "envelope_volume": self.geometry.envelope_volume(positions, top),
             "contacts": contacts,

@@ -17,6 +17,11 @@ STAGE_CODES: dict[str, int] = {name: code for code, name in enumerate(STAGE_NAME
 _UNITS_AND_LONG_NAMES: dict[str, tuple[str, str]] = {
     "displacement": ("m", "vertical displacement of the top plate from its position at the start of the drive"),
     "force": ("N", "reaction force of the damper on the drive (positive resists upward motion)"),
+    "force_fixed": (
+        "N",
+        "force of the damper on its fixed side (fixed rings, bottom plate, rigid cylinder) along +z; equal to "
+        "force in a quasi-static drive, weight aside",
+    ),
     "underpressure": ("Pa", "underpressure applied to the envelope"),
     "envelope_volume": ("m3", "volume enclosed by the envelope"),
     "contacts": ("1", "number of active contacts"),
@@ -35,6 +40,9 @@ _UNITS_AND_LONG_NAMES: dict[str, tuple[str, str]] = {
 #: Scalar histories every backend records, name -> (units, long name), in the driver's order
 #: (:data:`vppsim.engine.driver.HISTORY_NAMES`, where the names are declared). A public interface of run.nc.
 HISTORY_VARIABLES: dict[str, tuple[str, str]] = {name: _UNITS_AND_LONG_NAMES[name] for name in HISTORY_NAMES}
+
+#: Histories that run.nc files of older vppsim versions lack (read back as NaN).
+LATER_HISTORIES: frozenset[str] = frozenset({"force_fixed"})
 
 
 @dataclasses.dataclass

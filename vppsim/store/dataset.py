@@ -31,7 +31,7 @@ import numpy as np
 import xarray as xr
 
 from vppsim import __version__
-from vppsim.engine.result import HISTORY_VARIABLES, STAGE_NAMES, RunResult, StageRecord
+from vppsim.engine.result import HISTORY_VARIABLES, LATER_HISTORIES, STAGE_NAMES, RunResult, StageRecord
 
 CONVENTIONS = "CF-1.10"
 
@@ -235,7 +235,8 @@ def dataset_to_result(dataset: xr.Dataset) -> RunResult:
     ``attrs`` of the result holds every global attribute except the spec text; ``completed``/``failure`` come back
     as bool/str.
     """
-    missing = [name for name in (*HISTORY_VARIABLES, "stage") if name not in dataset.variables]
+    missing = [name for name in (*HISTORY_VARIABLES, "stage")
+               if name not in dataset.variables and name not in LATER_HISTORIES]
     if missing:
         raise DatasetSchemaError(f"The dataset lacks the run variables {missing}; is it a vppsim run.nc?")
     stages = []
@@ -253,7 +254,10 @@ def dataset_to_result(dataset: xr.Dataset) -> RunResult:
     attributes = {name: value for name, value in dataset.attrs.items() if name not in ("spec", "completed", "failure")}
     return RunResult(
         time=np.asarray(dataset["time"].values, dtype=np.float64),
-        series={name: np.asarray(dataset[name].values) for name in HISTORY_VARIABLES},
+        series={
+            name: np.asarray(dataset[name].values) if name in dataset.variables else np.full(dataset.sizes["time"], np.nan)
+            for name in HISTORY_VARIABLES
+        },
         stage=np.asarray(dataset["stage"].values, dtype=np.int8),
         attrs=attributes,
         stages=stages,

@@ -173,6 +173,9 @@ class NumbaPort:
     def drive_reaction(self) -> float:
         return self.sim.drive_reaction()
 
+    def fixed_reaction(self) -> float:
+        return self.sim.fixed_reaction()
+
     def contacts(self) -> tuple[int, float]:
         return self.sim.contact_count(), self.sim.max_overlap_ratio_now()
 

@@ -321,5 +321,15 @@ class Simulation:
         on_plates = -float(self.walls.force_on_particle[:, driven_walls, 2].sum())
         return -(on_driven_particles + on_plates)
 
+    def fixed_reaction(self) -> float:
+        """Force the damper exerts on its fixed side along +z (N): on the fixed bodies, the active fixed plates and
+        the cylinder. In quasi-static equilibrium it equals :meth:`drive_reaction` but for the weight."""
+        b = self.bodies
+        on_fixed_particles = float(b.force[b.motion == Motion.FIXED, 2].sum())
+        w = self.walls
+        fixed_walls = np.flatnonzero((w.motion == Motion.FIXED) & (w.active == 1))
+        on_walls = -float(w.force_on_particle[:, fixed_walls, 2].sum()) - float(w.force_on_particle[:, -1, 2].sum())
+        return on_fixed_particles + on_walls
+
     def granule_indices(self) -> np.ndarray:
         return np.flatnonzero(self.bodies.kind == ParticleKind.GRANULE)

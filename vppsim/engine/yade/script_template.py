@@ -311,6 +311,7 @@ class StepHooks:
         self.link_compressed = np.zeros(scene.links.shape[0], dtype=bool)
         driven = np.flatnonzero(scene.motion == DRIVEN)
         self.driven_ids = [int(i) for i in driven]
+        self.fixed_ids = [int(i) for i in np.flatnonzero(scene.motion == FIXED)]
         self.driven_centre = np.isin(scene.centres, driven)
         # loads of the current stage
         self.pressure = 0.0
@@ -545,6 +546,17 @@ def drive_reaction():
     return -total
 
 
+def fixed_reaction():
+    """Force the damper exerts along +z on its fixed side, the fixed spheres and the fixed plates [N]."""
+    total = 0.0
+    for body_id in hooks.fixed_ids:
+        total += O.forces.f(body_id, sync=True)[2]
+    for index, body_id in yade_scene.wall_ids.items():
+        if config["planes"][index]["motion"] == FIXED:
+            total += O.forces.f(body_id, sync=True)[2]
+    return total
+
+
 def energy_term(name):
     """Yade's O.energy[name] (J), 0 when no engine has booked that term yet."""
     return float(O.energy[name]) if name in O.energy.keys() else 0.0
@@ -728,6 +740,9 @@ class YadePort:
 
     def drive_reaction(self):
         return drive_reaction()
+
+    def fixed_reaction(self):
+        return fixed_reaction()
 
     def contacts(self):
         """(contacts, largest overlap / smaller radius) over sphere and wall contacts, links excluded."""
