@@ -10,6 +10,25 @@ import pytest
 from vppsim.engine.yade.backend import YadeBackend
 
 
+#: The quick envelope without granules (no fill: a deterministic, granule-free path), a short pressurise and one
+#: fast drive cycle on one thread: the backends' shared small protocol run (about 10 s in Yade).
+FOIL_ONLY_OVERRIDES = (
+    "granules.count=none",
+    "loading.ramp_time=0.004",
+    "loading.hold_time=0.004",
+    "loading.hold_max_time=0.008",
+    "excitation.frequency=100",
+    "excitation.cycles=1",
+    "numerics.threads=1",
+)
+
+
+@pytest.fixture(scope="session")
+def foil_only_overrides() -> tuple[str, ...]:
+    """:data:`FOIL_ONLY_OVERRIDES` of the quick study."""
+    return FOIL_ONLY_OVERRIDES
+
+
 @pytest.fixture(scope="session")
 def yade_backend() -> YadeBackend:
     """The Yade backend, one thread (CI has two cores and pytest may run two workers); skips without Yade."""

@@ -21,15 +21,8 @@ from vppsim.store.dataset import result_to_dataset
 
 QUICK_STUDY = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
 SETTLE_TIME = 0.004  # s
-#: The quick envelope without granules (no fill), a short pressurise, the settle stage, one fast drive cycle.
-OVERRIDES = (
-    "granules.count=none",
-    "loading.ramp_time=0.004",
-    "loading.hold_time=0.004",
-    "loading.hold_max_time=0.008",
-    "excitation.frequency=100",
-    "excitation.cycles=1",
-    "numerics.threads=1",
+#: The settle stage between pressurise and drive (on the backends' foil-only run, conftest.FOIL_ONLY_OVERRIDES).
+SETTLE_OVERRIDES = (
     "stages.order=[build, fill, pressurise, settle, oscillate]",
     f"stages.options={{settle: {{duration: {SETTLE_TIME}}}}}",
 )
@@ -50,9 +43,9 @@ def settle_stage():
 
 
 @pytest.fixture(scope="module")
-def extra_stage_runs(settle_stage, yade_backend):
+def extra_stage_runs(settle_stage, yade_backend, foil_only_overrides):
     """(numba result, yade result, time step) of the spec with the settle stage."""
-    spec = load_spec(QUICK_STUDY, OVERRIDES)
+    spec = load_spec(QUICK_STUDY, (*foil_only_overrides, *SETTLE_OVERRIDES))
     scene, protocol = build_scene(spec), build_protocol(spec)
     numba = get_backend("numba").run(scene, protocol)
     yade = yade_backend.run(scene, protocol)
@@ -61,7 +54,7 @@ def extra_stage_runs(settle_stage, yade_backend):
 
 def test_an_unregistered_stage_or_a_wrong_order_is_refused():
     with pytest.raises(UserError, match="unknown stage 'settle'"):
-        build_protocol(load_spec(QUICK_STUDY, OVERRIDES))
+        build_protocol(load_spec(QUICK_STUDY, SETTLE_OVERRIDES))
     with pytest.raises(UserError, match="must start with build"):
         build_protocol(load_spec(QUICK_STUDY, ("stages.order=[build, oscillate, pressurise]",)))
 

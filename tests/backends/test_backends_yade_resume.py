@@ -22,16 +22,8 @@ from vppsim.scene.build import build_protocol, build_scene
 from vppsim.spec.load import load_spec
 
 QUICK_STUDY = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
-OVERRIDES = (
-    "granules.count=none",
-    "loading.ramp_time=0.004",
-    "loading.hold_time=0.004",
-    "loading.hold_max_time=0.008",
-    "excitation.frequency=100",
-    "excitation.cycles=1",
-    "numerics.threads=1",
-    "output.restart_interval=0.5",
-)
+#: A restart checkpoint every 0.5 s of wall time, on the backends' foil-only run (conftest.FOIL_ONLY_OVERRIDES).
+RESTART_OVERRIDES = ("output.restart_interval=0.5",)
 KILLED_RUN = """
 import sys
 from vppsim.engine.yade.backend import YadeBackend
@@ -61,13 +53,14 @@ def oscillate_checkpoint(restart: Path) -> dict | None:
 
 
 @pytest.mark.yade
-def test_a_killed_yade_run_resumes_from_its_checkpoint(yade_backend, tmp_path):
-    spec = load_spec(QUICK_STUDY, OVERRIDES)
+def test_a_killed_yade_run_resumes_from_its_checkpoint(yade_backend, foil_only_overrides, tmp_path):
+    overrides = (*foil_only_overrides, *RESTART_OVERRIDES)
+    spec = load_spec(QUICK_STUDY, overrides)
     scene, protocol = build_scene(spec), build_protocol(spec)
     uninterrupted = yade_backend.run(scene, protocol)
 
     restart = tmp_path / "restart"
-    process = subprocess.Popen([sys.executable, "-c", KILLED_RUN, str(QUICK_STUDY), str(restart), *OVERRIDES],
+    process = subprocess.Popen([sys.executable, "-c", KILLED_RUN, str(QUICK_STUDY), str(restart), *overrides],
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         deadline = time.monotonic() + CHECKPOINT_WAIT
