@@ -623,8 +623,9 @@ class ProtocolRun:
         })
         self.in_stage = False
         self.stage_index += 1
-        self._partial(force=True)
+        # the restart checkpoint first: a partial result on disk then always has one to resume from
         self._checkpoint()
+        self._partial(force=True)
 
     def _run_segment(self, stage, segment):
         """Advance the segment from the steps already done, sampling; returns its simulated time [s]."""
