@@ -713,6 +713,3 @@ class ProtocolRun:
                              "time": self.port.time, "checkpoint": os.path.basename(directory)}
         if self.in_stage and self.progress is not None:
             self.progress.start_stage(self.stage.name, self.stage.total_time(self), "s")
-
-    def stage_records(self):
-        return list(self.recorder.stages)

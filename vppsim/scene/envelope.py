@@ -37,6 +37,7 @@ import math
 
 import numpy as np
 
+from vppsim.engine.driver import tributary_area_vectors  # Eqs 3-4, the one definition (numpy only)
 from vppsim.scene.scene import FoilLattice, FoilLinkLaw, ParticleKind
 from vppsim.spec.study import FoilSpec, GeometrySpec
 
@@ -198,17 +199,6 @@ def build_envelope(geometry: GeometrySpec, fixed_rows: int, driven_rows: int) ->
         driven_rows=tuple(range(dimensions.n_kfh - driven_rows, dimensions.n_kfh)),
     )
     return Envelope(positions=positions, kind=kind, lattice=lattice)
-
-
-def tributary_area_vectors(positions: np.ndarray, centres: np.ndarray, centre_neighbours: np.ndarray) -> np.ndarray:
-    """A_j of Eqs 3–4 for every pressure centre, (C, 3) m², from particle positions (N, 3) m.
-
-    s_i = (P_i − S_j) × (P_{(i+1) mod 4} − S_j), A_j = Σ_i s_i. The reference implementation the engines'
-    pressure kernels are checked against.
-    """
-    centre_positions = positions[centres][:, None, :]
-    arms = positions[centre_neighbours] - centre_positions  # (C, 4, 3)
-    return np.cross(arms, np.roll(arms, -1, axis=1)).sum(axis=1)  # Eq 3, Eq 4
 
 
 def paper_modulus(foil: FoilSpec, geometry: GeometrySpec) -> float:
