@@ -352,14 +352,17 @@ def bench(
 
 
 def _register_commands() -> None:
-    """Commands whose code lives with their stage of the flow (sweep, accuracy, export)."""
+    """Commands whose code lives with their stage of the flow (sweep, accuracy, export, fit)."""
     from vppsim.accuracy.command import accuracy
     from vppsim.export.command import export_app
+    from vppsim.fit.commands import calibrate, sensitivity
     from vppsim.sweep.commands import status, sweep
 
     app.command("sweep")(sweep)
     app.command("status")(status)
     app.command("accuracy")(accuracy)
+    app.command("calibrate")(calibrate)
+    app.command("sensitivity")(sensitivity)
     app.add_typer(export_app, name="export")
 
 

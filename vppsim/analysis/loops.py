@@ -537,34 +537,34 @@ def summary(metrics: xr.Dataset, *, source: str | None = None) -> dict[str, Any]
 
 
 _CSV_COLUMNS = ("time", "displacement", "force")
+_CSV_EXPECTATION = (
+    "A measured loop is a CSV file whose first row names the columns 'time', 'displacement' and 'force' "
+    "(SI units: s, m, N; any order; extra columns are ignored), followed by one numeric row per sample in "
+    "time order, for example 'time,displacement,force' then '0.0,0.0,1.2'."
+)
 
 
-def metrics_from_csv(path: Path | str, *, frequency: float | None = None, **options: Any) -> xr.Dataset:
-    """Per-cycle metrics of a measured loop in a CSV file with a header row naming the columns ``time`` [s],
-    ``displacement`` [m] and ``force`` [N] (case-insensitive, any order, other columns ignored).
+def read_measured_loop(path: Path | str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The (time [s], displacement [m], force [N]) columns, each of shape (T,), of a measured loop in a CSV file
+    with a header row naming the columns ``time``, ``displacement`` and ``force`` (case-insensitive, any order,
+    other columns ignored).
 
-    ``options`` go to :func:`cycle_metrics_from_arrays`. Raises :class:`MeasuredLoopError` for a missing file or
-    column, a non-numeric value, or data without a full cycle.
+    Raises :class:`MeasuredLoopError` for a missing file or column or a non-numeric value.
     """
     path = Path(path)
-    expectation = (
-        "A measured loop is a CSV file whose first row names the columns 'time', 'displacement' and 'force' "
-        "(SI units: s, m, N; any order; extra columns are ignored), followed by one numeric row per sample in "
-        "time order, for example 'time,displacement,force' then '0.0,0.0,1.2'."
-    )
     try:
         with open(path, newline="", encoding="utf-8-sig") as handle:
             rows = list(csv.reader(handle))
     except OSError as error:
-        raise MeasuredLoopError(f"Cannot read the measured loop {path}: {error}. {expectation}") from error
+        raise MeasuredLoopError(f"Cannot read the measured loop {path}: {error}. {_CSV_EXPECTATION}") from error
     if not rows:
-        raise MeasuredLoopError(f"{path} is empty. {expectation}")
+        raise MeasuredLoopError(f"{path} is empty. {_CSV_EXPECTATION}")
     header = [name.strip().lower() for name in rows[0]]
     missing = [name for name in _CSV_COLUMNS if name not in header]
     if missing:
         raise MeasuredLoopError(
             f"{path} lacks the column(s) {', '.join(repr(name) for name in missing)}; its header row has "
-            f"{', '.join(repr(name) for name in header) or 'no names'}. {expectation}"
+            f"{', '.join(repr(name) for name in header) or 'no names'}. {_CSV_EXPECTATION}"
         )
     positions = [header.index(name) for name in _CSV_COLUMNS]
     columns: list[list[float]] = [[], [], []]
@@ -575,11 +575,22 @@ def metrics_from_csv(path: Path | str, *, frequency: float | None = None, **opti
             values = [float(row[position]) for position in positions]
         except (IndexError, ValueError) as error:
             raise MeasuredLoopError(
-                f"{path}, line {line_number}: cannot read numbers from {row!r} ({error}). {expectation}"
+                f"{path}, line {line_number}: cannot read numbers from {row!r} ({error}). {_CSV_EXPECTATION}"
             ) from error
         for column, value in zip(columns, values):
             column.append(value)
+    time, displacement, force = (np.asarray(column, dtype=np.float64) for column in columns)
+    return time, displacement, force
+
+
+def metrics_from_csv(path: Path | str, *, frequency: float | None = None, **options: Any) -> xr.Dataset:
+    """Per-cycle metrics of a measured loop in a CSV file (columns as :func:`read_measured_loop` reads them).
+
+    ``options`` go to :func:`cycle_metrics_from_arrays`. Raises :class:`MeasuredLoopError` for a missing file or
+    column, a non-numeric value, or data without a full cycle.
+    """
+    columns = read_measured_loop(path)
     try:
-        return cycle_metrics_from_arrays(*(np.asarray(column) for column in columns), frequency=frequency, **options)
+        return cycle_metrics_from_arrays(*columns, frequency=frequency, **options)
     except LoopDataError as error:
-        raise MeasuredLoopError(f"{path}: {error} {expectation}") from error
+        raise MeasuredLoopError(f"{path}: {error} {_CSV_EXPECTATION}") from error
