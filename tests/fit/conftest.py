@@ -1,0 +1,94 @@
+"""Fixtures of the calibration and sensitivity tests: a tiny scene, a "measured" loop simulated at known values.
+
+All tests here share one xdist group (``fit``): one pytest worker runs them in turn, so their sweep workers
+reuse the session's compiled Numba cache slots and their calibrations never compete for the two cores.
+"""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from vppsim.engine.result import STAGE_CODES
+from vppsim.sweep.workers import WORKER_CACHE_VARIABLE
+from vppsim_tests_seeds import seed
+
+REPOSITORY = Path(__file__).resolve().parents[2]
+QUICK_STUDY = REPOSITORY / "studies" / "quick.yaml"
+VPPSIM = Path(sys.executable).with_name("vppsim")
+
+#: The quick study shrunk to a few seconds a run (40 granules in a lower envelope, a short fill and hold, two
+#: drive cycles at 100 Hz), with explicit cheap numerics (one thread, mass scaling 100, local damping 0.2 in every
+#: stage) so that the defaults' changes do not change what these tests cost.
+FIT_OVERRIDES: tuple[str, ...] = (
+    "excitation.cycles=2",
+    "excitation.frequency=100",
+    "granules.count=40",
+    "geometry.envelope_height=0.012",
+    "stages.fill.max_time=0.04",
+    "loading.ramp_time=0.005",
+    "loading.hold_max_time=0.01",
+    "numerics.threads=1",
+    "numerics.mass_scaling=100",
+    "numerics.local_damping=0.2",
+)
+
+#: The values the "measured" loop is simulated at, and the seed of its packing (the calibrations use others).
+TRUE_VALUES = {"granules.friction_angle": 0.5, "loading.underpressure": 60e3}
+MEASURED_SEED = seed(11)
+
+
+def vppsim(*arguments: str, check: bool = True) -> subprocess.CompletedProcess:
+    """Run the ``vppsim`` console script (niced: the machine is shared) and return the finished process."""
+    completed = subprocess.run(
+        ["nice", "-n", "19", str(VPPSIM), *arguments], capture_output=True, text=True, cwd=REPOSITORY, timeout=3600
+    )
+    if check:
+        assert completed.returncode == 0, f"vppsim {' '.join(arguments)} failed:\n{completed.stdout}\n{completed.stderr}"
+    return completed
+
+
+def write_loop_csv(run_directory: Path, path: Path) -> Path:
+    """The drive stage of a run as a measured-loop CSV (time, displacement, force), read with plain xarray."""
+    with xr.open_dataset(run_directory / "run.nc") as dataset:
+        driving = np.asarray(dataset["stage"].values) == STAGE_CODES["oscillate"]
+        columns = [np.asarray(dataset[name].values)[driving] for name in ("time", "displacement", "force")]
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["time", "displacement", "force"])
+        writer.writerows(zip(*(column.tolist() for column in columns)))
+    return path
+
+
+@pytest.fixture(scope="session", autouse=True)
+def fit_worker_cache_root(tmp_path_factory):
+    """The session's root of the sweep workers' Numba cache slots (not the user's cache directory)."""
+    root = tmp_path_factory.mktemp("fit-worker-cache")
+    patch = pytest.MonkeyPatch()
+    patch.setenv(WORKER_CACHE_VARIABLE, str(root))
+    yield root
+    patch.undo()
+
+
+@pytest.fixture(scope="session")
+def fit_results_root(tmp_path_factory):
+    """One run store for the session's calibrations, so a run asked for twice runs once."""
+    return tmp_path_factory.mktemp("fit-results")
+
+
+@pytest.fixture(scope="session")
+def measured_loop(fit_results_root, tmp_path_factory) -> Path:
+    """A "measured" loop: the tiny scene at :data:`TRUE_VALUES` with the packing of :data:`MEASURED_SEED`."""
+    values = [f"{field}={value!r}" for field, value in TRUE_VALUES.items()]
+    completed = vppsim(
+        "run", str(QUICK_STUDY), "--out", str(fit_results_root), "--no-progress", *FIT_OVERRIDES, *values,
+        f"numerics.seed={MEASURED_SEED}",
+    )
+    run_directory = Path(completed.stdout.splitlines()[0].split(": ", 1)[1].strip())
+    return write_loop_csv(run_directory, tmp_path_factory.mktemp("measured") / "measured.csv")
