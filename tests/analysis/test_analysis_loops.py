@@ -169,10 +169,13 @@ def test_loop_area_of_a_closed_polygon_matches_the_shoelace_formula(points):
 
 
 def test_run_dataset_loop_area_matches_the_energy_ledger(make_dataset):
+    """E_d (the ledger's drive work per cycle), the sampled loop area and friction + damping agree (the synthetic
+    ledger is integrated from the sampled force itself)."""
     metrics = cycle_metrics(make_dataset(60e3))
     assert metrics.sizes["cycle"] == 8
-    np.testing.assert_allclose(metrics["dissipated_energy"], metrics["ledger_dissipated_energy"], rtol=1e-3)
-    np.testing.assert_allclose(metrics["dissipated_energy"], metrics["cycle_drive_work"], rtol=1e-3)
+    dissipation = metrics["cycle_friction_dissipation"] + metrics["cycle_damping_dissipation"]
+    np.testing.assert_allclose(metrics["dissipated_energy"], dissipation, rtol=1e-3)
+    np.testing.assert_allclose(metrics["dissipated_energy"], metrics["loop_area"], rtol=1e-3)
     steady = metrics["steady"].values.astype(bool)
     assert not steady[0] and steady[-3:].all()
     assert metrics["steady"].attrs["steady_state_reached"] == 1
@@ -224,7 +227,8 @@ def test_summary_is_strict_json(make_dataset):
 def test_summary_of_a_loop_without_ledger_uses_null():
     result = summary(cycle_metrics_from_arrays(*viscous_ellipse()))
     json.dumps(result, allow_nan=False)
-    assert result["steady"]["ledger_dissipated_energy"]["mean"] is None
+    assert result["steady"]["cycle_friction_dissipation"]["mean"] is None
+    assert result["steady"]["damping_share"]["mean"] is None
 
 
 def write_csv(path, header, rows):

@@ -1,10 +1,17 @@
 """Hysteresis-loop metrics of the oscillation stage (ARCHITECTURE §5), pure functions of arrays and Datasets.
 
-The drive is x(t) = x₀ sin ω(t − t₀). The oscillation is cut into cycles that start at upward zero crossings of
-the displacement; a partial last cycle is dropped. Per cycle (SI units):
+The drive is x(t) = x₀ r(t) sin ω(t − t₀), r ramping from 0 to 1 over the first ``drive_ramp_cycles`` cycles (1
+after them). The oscillation is cut into cycles that start at upward zero crossings of the displacement; a partial
+last cycle is dropped. ``force`` is the damper's reaction on the drive, positive resisting upward motion, so a
+dissipative loop runs clockwise in the (x, F) plane. Per cycle (SI units):
 
-* ``dissipated_energy``   E_d = ∮ F dx [J]. ``force`` is the damper's reaction on the drive, positive resisting
-  upward motion, so a dissipative loop runs clockwise in the (x, F) plane and E_d > 0;
+* ``dissipated_energy``   E_d [J], the energy the damper dissipates in the cycle: the drive's work over the cycle,
+  the increment of the energy ledger's cumulative ``drive_work`` (summed every time step, so exact: no sampling
+  error). Over a steady cycle the stored energies return to their values, so the drive's work is what friction and
+  damping dissipate. Where there is no ``drive_work`` history (a measured loop), E_d is the sampled loop area;
+  the attribute ``computed_from`` of the variable says which;
+* ``loop_area``           ∮ F dx of the sampled force and displacement (trapezoidal rule) [J]: the cross-check of
+  E_d, equal to it up to the sampling error;
 * ``peak_force``          max |F| [N];
 * ``secant_stiffness``    k_sec = (F_max − F_min)/(x_max − x_min) [N/m]. For a viscous ellipse F = k x + c ẋ this
   is √(k² + (c ω)²), not k: F_max is reached before x_max;
@@ -12,11 +19,23 @@ the displacement; a partial last cycle is dropped. Per cycle (SI units):
 * ``stored_energy``       E_s = ½ k_sec x₀² [J];
 * ``loss_factor``         η = E_d/(2π E_s);  ``equivalent_damping_ratio`` ζ = η/2;
 * ``equivalent_viscous_damping``  c_eq = E_d/(π ω x₀²) [N s/m];
-* ``ledger_dissipated_energy``  friction + local-damping dissipation over the cycle, from the energy ledger [J];
-* ``cycle_drive_work``    work done by the drive over the cycle, from the ledger [J].
+* ``cycle_friction_dissipation``, ``cycle_damping_dissipation``  [J]: the increments over the cycle of the
+  ledger's cumulative contact-friction and local-damping dissipation;
+* ``damping_share``       local damping / (friction + local damping) over the cycle [1]: the part of the loop's
+  dissipation that is numerical (Cundall's local damping) rather than the granules' friction;
+* ``foil_elastic_share``  link_elastic_energy / elastic_energy at the sample of the cycle's largest displacement
+  [1]: how much of the energy stored at the loop's tip sits in the foil's links rather than in the contacts;
+* ``quasi_static_indicator``  max |F − F_fixed| / max |F| over the cycle [1] (F_fixed the damper's force on its
+  fixed side).
 
-Steady state: the first cycle from which E_d changes from one cycle to the next by less than a relative
-tolerance (relative to the median |E_d|) for all later cycles.
+Flags on ``cycle``: ``in_drive_ramp`` (the first ⌈drive_ramp_cycles⌉ cycles of the drive, whose amplitude is still
+ramping in) and ``steady``. Steady state: among the cycles after the ramp, the first cycle from which E_d changes
+from one cycle to the next by less than a relative tolerance (relative to the median |E_d|) for all later cycles.
+A cycle inside the ramp is never steady, and never stands in for the steady state either
+(:func:`steady_cycle_mask`).
+
+:func:`quasi_static_warnings` turns the steady cycles' metrics and the run's inertial number into the sentences a
+run warns with when its loop is not the quasi-static, friction-made loop it is meant to be.
 """
 
 from __future__ import annotations
@@ -39,7 +58,15 @@ CYCLE_VARIABLES: dict[str, tuple[str, str]] = {
     "cycle_end_time": ("s", "time of the upward zero crossing that ends the cycle"),
     "amplitude": ("m", "displacement amplitude x0 of the cycle (least-squares sinusoid)"),
     "angular_frequency": ("rad s-1", "angular frequency 2 pi / cycle duration"),
-    "dissipated_energy": ("J", "energy dissipated in the cycle, loop area integral of force d(displacement)"),
+    "dissipated_energy": (
+        "J",
+        "energy dissipated in the cycle: the drive's work over the cycle (energy ledger; the sampled loop area "
+        "where there is no drive_work history)",
+    ),
+    "loop_area": (
+        "J",
+        "loop area integral of force d(displacement) over the samples (cross-check of dissipated_energy)",
+    ),
     "peak_force": ("N", "largest absolute force in the cycle"),
     "maximum_force": ("N", "largest force in the cycle"),
     "minimum_force": ("N", "smallest force in the cycle"),
@@ -49,8 +76,18 @@ CYCLE_VARIABLES: dict[str, tuple[str, str]] = {
     "loss_factor": ("1", "dissipated_energy / (2 pi stored_energy)"),
     "equivalent_damping_ratio": ("1", "loss_factor / 2"),
     "equivalent_viscous_damping": ("N s m-1", "dissipated_energy / (pi angular_frequency amplitude^2)"),
-    "ledger_dissipated_energy": ("J", "friction plus local-damping dissipation over the cycle (energy ledger)"),
-    "cycle_drive_work": ("J", "work done by the drive over the cycle (energy ledger)"),
+    "cycle_friction_dissipation": ("J", "energy dissipated by contact friction over the cycle (energy ledger)"),
+    "cycle_damping_dissipation": ("J", "energy dissipated by local damping over the cycle (energy ledger)"),
+    "damping_share": (
+        "1",
+        "cycle_damping_dissipation / (cycle_friction_dissipation + cycle_damping_dissipation): the numerical part "
+        "of the loop's dissipation",
+    ),
+    "foil_elastic_share": (
+        "1",
+        "link_elastic_energy / elastic_energy at the sample of the cycle's largest displacement: the foil links' "
+        "part of the energy stored at the loop's tip; NaN without link_elastic_energy",
+    ),
     "quasi_static_indicator": (
         "1",
         "largest |force - force_fixed| over the cycle / peak_force: 0 when the fixed side carries what the drive "
@@ -61,6 +98,7 @@ CYCLE_VARIABLES: dict[str, tuple[str, str]] = {
 #: Metrics averaged over the steady cycles by :func:`steady_state_statistics` and :func:`summary`.
 STEADY_METRICS: tuple[str, ...] = (
     "dissipated_energy",
+    "loop_area",
     "peak_force",
     "secant_stiffness",
     "stiffness_at_peak_displacement",
@@ -68,8 +106,11 @@ STEADY_METRICS: tuple[str, ...] = (
     "loss_factor",
     "equivalent_damping_ratio",
     "equivalent_viscous_damping",
-    "ledger_dissipated_energy",
-    "cycle_drive_work",
+    "cycle_friction_dissipation",
+    "cycle_damping_dissipation",
+    "damping_share",
+    "foil_elastic_share",
+    "quasi_static_indicator",
     "amplitude",
 )
 
@@ -80,11 +121,30 @@ DEFAULT_MINIMUM_STEADY_CYCLES = 3
 #: smaller than this cannot produce a spurious crossing.
 CROSSING_HYSTERESIS = 0.2
 
-#: A cycle whose amplitude is below this fraction of the largest cycle amplitude is a rest period, not a cycle.
+#: A cycle whose amplitude is below this fraction of the largest cycle amplitude is a rest period, not a cycle
+#: (cycles inside the drive's amplitude ramp are kept, flagged ``in_drive_ramp``).
 MINIMUM_AMPLITUDE_FRACTION = 0.5
 
 #: A cycle boundary may lie this fraction of a period outside the samples (rounding of the last sample time).
 BOUNDARY_SLACK = 1e-3
+
+#: Largest mean quasi_static_indicator of the steady cycles of a quasi-static drive. F − F_fixed is the weight of
+#: the sample plus the force that accelerates it (M a of its centre of mass, the mass scaling included). The
+#: weight is below 1e-3 of the peak force in the shipped studies (quick: 1.4 g of granules, 0.014 N against
+#: F_peak ≈ 46 N), so an indicator above 0.05 is inertia: the two ends of the sample are loaded 5 % apart, and
+#: the friction inside it, proportional to the normal forces, with them, an error of the size of the 5 %
+#: cycle-to-cycle tolerance of the steady state. Lower than 0.05 the largest difference over a cycle of two
+#: sampled contact-force sums would flag the force chatter of a loose packing rather than inertia.
+QUASI_STATIC_INDICATOR_LIMIT = 0.05
+
+#: Quasi-static bound of the inertial number I = γ̇ d √(ρ S_g / p) (GDR MiDi 2004: below 1e-3 a granular flow's
+#: friction does not depend on the rate; the rate sweep in README's "Accuracy and cost" finds E_d rising with I
+#: above it).
+QUASI_STATIC_INERTIAL_NUMBER = 1e-3
+
+#: Largest mean damping_share of the steady cycles (issue 15's target): local damping is a numerical device, and
+#: the loop's dissipation must be the granules' friction, not it.
+DAMPING_SHARE_LIMIT = 0.02
 
 
 class LoopDataError(ValueError):
@@ -154,13 +214,36 @@ def _fit_sinusoid(time: np.ndarray, displacement: np.ndarray, angular_frequency:
     return float(math.hypot(sine, cosine)), float(math.atan2(cosine, sine))
 
 
-def cycle_boundaries(time: np.ndarray, displacement: np.ndarray, *, frequency: float | None = None) -> np.ndarray:
+def estimated_frequency(time: np.ndarray, displacement: np.ndarray) -> float:
+    """Drive frequency [Hz] of (T,) ``time`` [s] and ``displacement`` [m] series: full cycles between the first
+    and the last upward zero crossing over the time between them. Raises :class:`LoopDataError` for fewer than two
+    crossings."""
+    crossings = upward_zero_crossings(time, displacement)
+    if crossings.size < 2:
+        raise LoopDataError(
+            "Fewer than two upward zero crossings of the displacement: the series holds less than one full "
+            "drive cycle (or the displacement is not centred on zero). Record at least one full cycle, or pass "
+            "the drive frequency explicitly."
+        )
+    return float((crossings.size - 1) / (crossings[-1] - crossings[0]))
+
+
+def cycle_boundaries(
+    time: np.ndarray,
+    displacement: np.ndarray,
+    *,
+    frequency: float | None = None,
+    phase_fit_start: float | None = None,
+) -> np.ndarray:
     """Start/end times (s) of the full drive cycles in the series, shape (n_cycles + 1,).
 
     The drive frequency ``frequency`` (Hz) is estimated from the upward zero crossings when not given. The phase
     comes from a least-squares sinusoid at that frequency, so boundaries are exact for a clean drive and robust to
-    noise; the boundaries are then the upward crossings t_k = (2π k − φ)/ω that lie within the samples. A partial
-    cycle at either end is dropped. Raises :class:`LoopDataError` when no full cycle is found.
+    noise; the boundaries are then the upward crossings t_k = (2π k − φ)/ω that lie within the samples. The fit
+    leaves out the samples before ``phase_fit_start`` [s] (the drive's amplitude ramp, whose growing amplitude
+    biases the fitted phase by up to 1 % of a period, enough to lose the last cycle) when a full period of samples
+    lies after it. A partial cycle at either end is dropped. Raises :class:`LoopDataError` when no full cycle is
+    found.
     """
     time = _as_float_array(time, "time")
     displacement = _as_float_array(displacement, "displacement")
@@ -169,20 +252,16 @@ def cycle_boundaries(time: np.ndarray, displacement: np.ndarray, *, frequency: f
     if time.size < 8:
         raise LoopDataError(f"Only {time.size} samples in the oscillation; a loop needs many samples per cycle.")
     if frequency is None:
-        crossings = upward_zero_crossings(time, displacement)
-        if crossings.size < 2:
-            raise LoopDataError(
-                "Fewer than two upward zero crossings of the displacement: the series holds less than one full "
-                "drive cycle (or the displacement is not centred on zero). Record at least one full cycle, or pass "
-                "the drive frequency explicitly."
-            )
-        frequency = (crossings.size - 1) / (crossings[-1] - crossings[0])
+        frequency = estimated_frequency(time, displacement)
     if not frequency > 0.0:
         raise LoopDataError(f"The drive frequency must be positive, got {frequency} Hz.")
     angular_frequency = 2.0 * math.pi * frequency
-    _, phase = _fit_sinusoid(time, displacement, angular_frequency)
     period = 1.0 / frequency
     slack = BOUNDARY_SLACK * period
+    fitted = np.ones(time.size, dtype=bool)
+    if phase_fit_start is not None and time[-1] + slack - phase_fit_start >= period:
+        fitted = time >= phase_fit_start
+    _, phase = _fit_sinusoid(time[fitted], displacement[fitted], angular_frequency)
     first = math.ceil((angular_frequency * (time[0] - slack) + phase) / (2.0 * math.pi))
     last = math.floor((angular_frequency * (time[-1] + slack) + phase) / (2.0 * math.pi))
     boundaries = (2.0 * math.pi * np.arange(first, last + 1) - phase) / angular_frequency
@@ -208,9 +287,16 @@ def loop_area(displacement: np.ndarray, force: np.ndarray) -> float:
 
 
 def _increment(time: np.ndarray, cumulative: np.ndarray | None, start: float, end: float) -> float:
+    """Change of a cumulative (T,) history over (start, end), interpolated at both ends; NaN without it."""
     if cumulative is None:
         return math.nan
     return float(np.interp(end, time, cumulative) - np.interp(start, time, cumulative))
+
+
+def _share(part: float, other: float) -> float:
+    """part / (part + other); NaN when the sum is not positive (or either is NaN)."""
+    total = part + other
+    return part / total if total > 0.0 else math.nan
 
 
 def _quasi_static_indicator(
@@ -223,6 +309,38 @@ def _quasi_static_indicator(
     _, (driven, fixed) = _window(time, [force, fixed_force], start, end)
     peak = float(np.abs(driven).max())
     return float(np.abs(driven - fixed).max()) / peak if peak > 0 else math.nan
+
+
+def _foil_elastic_share(
+    time: np.ndarray,
+    displacement: np.ndarray,
+    elastic_energy: np.ndarray | None,
+    link_elastic_energy: np.ndarray | None,
+    start: float,
+    end: float,
+) -> float:
+    """link_elastic_energy / elastic_energy at the sample of largest displacement in [start, end]; NaN without
+    either history, where link_elastic_energy is NaN (a run.nc of an older vppsim) or elastic_energy is not > 0."""
+    if elastic_energy is None or link_elastic_energy is None:
+        return math.nan
+    inside = np.flatnonzero((time >= start) & (time <= end))
+    if inside.size == 0:
+        return math.nan
+    peak = inside[np.argmax(displacement[inside])]
+    total, in_links = float(elastic_energy[peak]), float(link_elastic_energy[peak])
+    return in_links / total if math.isfinite(in_links) and total > 0.0 else math.nan
+
+
+def drive_ramp_flags(
+    cycle_start_times: np.ndarray, period: float, drive_start_time: float, drive_ramp_cycles: float
+) -> np.ndarray:
+    """Boolean (n_cycles,) flags of the cycles inside the drive's amplitude ramp: the cycle starting k periods
+    [s] after ``drive_start_time`` [s] (k rounded to the nearest whole number) is inside when k <
+    ⌈``drive_ramp_cycles``⌉."""
+    if not drive_ramp_cycles > 0.0:
+        return np.zeros(np.size(cycle_start_times), dtype=bool)
+    drive_cycle = np.rint((np.asarray(cycle_start_times, dtype=np.float64) - drive_start_time) / period)
+    return drive_cycle < math.ceil(drive_ramp_cycles)
 
 
 def steady_state_start(
@@ -252,19 +370,28 @@ def cycle_metrics_from_arrays(
     force: np.ndarray,
     *,
     frequency: float | None = None,
-    ledger_dissipation: np.ndarray | None = None,
     drive_work: np.ndarray | None = None,
+    friction_dissipation: np.ndarray | None = None,
+    damping_dissipation: np.ndarray | None = None,
     fixed_force: np.ndarray | None = None,
+    elastic_energy: np.ndarray | None = None,
+    link_elastic_energy: np.ndarray | None = None,
+    drive_ramp_cycles: float = 0.0,
+    drive_start_time: float | None = None,
     relative_tolerance: float = DEFAULT_STEADY_TOLERANCE,
     minimum_steady_cycles: int = DEFAULT_MINIMUM_STEADY_CYCLES,
 ) -> xr.Dataset:
     """Per-cycle loop metrics of one oscillation, as a Dataset on a ``cycle`` dimension (numbers 1..n).
 
-    ``time``, ``displacement``, ``force``: (T,) series in s, m, N. ``ledger_dissipation`` (T,) cumulative
-    friction + damping dissipation [J] and ``drive_work`` (T,) cumulative drive work [J] are optional; without
-    them the ledger variables are NaN. ``fixed_force`` (T,) [N], the damper's force on its fixed side, gives the
-    quasi-static indicator (NaN without it). ``frequency`` [Hz] is estimated when None. Variables are those of
-    :data:`CYCLE_VARIABLES` plus ``steady`` (0/1 flag; its attributes say whether a steady state was reached).
+    ``time``, ``displacement``, ``force``: (T,) series in s, m, N. The optional (T,) histories: ``drive_work``,
+    ``friction_dissipation``, ``damping_dissipation`` the ledger's cumulative terms [J] (without ``drive_work``,
+    E_d is the sampled loop area; without the other two, their per-cycle increments and the damping share are
+    NaN); ``fixed_force`` [N], the damper's force on its fixed side, for the quasi-static indicator;
+    ``elastic_energy`` and ``link_elastic_energy`` [J] for the foil's elastic share. The drive began at
+    ``drive_start_time`` [s] (default ``time[0]``), its amplitude ramping in over ``drive_ramp_cycles`` cycles:
+    the first ⌈drive_ramp_cycles⌉ cycles are flagged ``in_drive_ramp`` and never ``steady``. ``frequency`` [Hz] is
+    estimated when None. Variables are those of :data:`CYCLE_VARIABLES` plus the 0/1 flags ``in_drive_ramp`` and
+    ``steady`` (whose attributes say whether a steady state was reached).
     """
     time = _as_float_array(time, "time")
     displacement = _as_float_array(displacement, "displacement")
@@ -278,17 +405,37 @@ def cycle_metrics_from_arrays(
     finite = np.isfinite(displacement) & np.isfinite(force)
     if not np.all(finite):
         raise LoopDataError(f"{int(np.count_nonzero(~finite))} samples of displacement or force are NaN or infinite.")
-    boundaries = cycle_boundaries(time, displacement, frequency=frequency)
-    cumulative_dissipation = None if ledger_dissipation is None else _as_float_array(ledger_dissipation, "ledger")
-    cumulative_drive_work = None if drive_work is None else _as_float_array(drive_work, "drive_work")
-    on_fixed_side = None if fixed_force is None else _as_float_array(fixed_force, "fixed_force")
+    histories = {
+        name: None if values is None else _as_float_array(values, name)
+        for name, values in (
+            ("drive_work", drive_work),
+            ("friction_dissipation", friction_dissipation),
+            ("damping_dissipation", damping_dissipation),
+            ("fixed_force", fixed_force),
+            ("elastic_energy", elastic_energy),
+            ("link_elastic_energy", link_elastic_energy),
+        )
+    }
+    drive_start = float(time[0]) if drive_start_time is None else float(drive_start_time)
+    drive_ramp_cycles = float(drive_ramp_cycles) if math.isfinite(drive_ramp_cycles) else 0.0
+    ramp_end = None
+    if drive_ramp_cycles > 0.0:
+        if frequency is None:
+            frequency = estimated_frequency(time, displacement)
+        ramp_end = drive_start + drive_ramp_cycles / frequency
+    boundaries = cycle_boundaries(time, displacement, frequency=frequency, phase_fit_start=ramp_end)
 
     rows: dict[str, list[float]] = {name: [] for name in CYCLE_VARIABLES}
     for start, end in zip(boundaries[:-1], boundaries[1:]):
         window_time, (x, f) = _window(time, [displacement, force], start, end)
         angular_frequency = 2.0 * math.pi / (end - start)
         amplitude, _ = _fit_sinusoid(window_time, x, angular_frequency)
-        energy = loop_area(x, f)
+        sampled_area = loop_area(x, f)
+        energy = (
+            sampled_area if histories["drive_work"] is None else _increment(time, histories["drive_work"], start, end)
+        )
+        friction = _increment(time, histories["friction_dissipation"], start, end)
+        damping = _increment(time, histories["damping_dissipation"], start, end)
         displacement_range = float(x.max() - x.min())
         secant = (float(f.max()) - float(f.min())) / displacement_range if displacement_range > 0 else math.nan
         at_peaks = (
@@ -304,6 +451,7 @@ def cycle_metrics_from_arrays(
             "amplitude": amplitude,
             "angular_frequency": angular_frequency,
             "dissipated_energy": energy,
+            "loop_area": sampled_area,
             "peak_force": float(np.abs(f).max()),
             "maximum_force": float(f.max()),
             "minimum_force": float(f.min()),
@@ -315,30 +463,52 @@ def cycle_metrics_from_arrays(
             "equivalent_viscous_damping": energy / (math.pi * angular_frequency * amplitude**2)
             if amplitude > 0
             else math.nan,
-            "ledger_dissipated_energy": _increment(time, cumulative_dissipation, start, end),
-            "cycle_drive_work": _increment(time, cumulative_drive_work, start, end),
-            "quasi_static_indicator": _quasi_static_indicator(time, force, on_fixed_side, start, end),
+            "cycle_friction_dissipation": friction,
+            "cycle_damping_dissipation": damping,
+            "damping_share": _share(damping, friction),
+            "foil_elastic_share": _foil_elastic_share(
+                time, displacement, histories["elastic_energy"], histories["link_elastic_energy"], start, end
+            ),
+            "quasi_static_indicator": _quasi_static_indicator(time, force, histories["fixed_force"], start, end),
         }
         for name, value in values.items():
             rows[name].append(float(value))
 
     columns = {name: np.asarray(values) for name, values in rows.items()}
-    # Windows where the drive stood still (samples before or after the motion) are no cycles.
-    moving = columns["amplitude"] >= MINIMUM_AMPLITUDE_FRACTION * columns["amplitude"].max()
+    period = float(boundaries[1] - boundaries[0])
+    in_ramp = drive_ramp_flags(columns["cycle_start_time"], period, drive_start, drive_ramp_cycles)
+    # Windows where the drive stood still (samples before or after the motion) are no cycles; the ramp's small
+    # cycles are the drive's own and keep their numbers.
+    moving = in_ramp | (columns["amplitude"] >= MINIMUM_AMPLITUDE_FRACTION * columns["amplitude"].max())
     columns = {name: values[moving] for name, values in columns.items()}
+    in_ramp = in_ramp[moving]
     cycle_numbers = np.arange(1, int(moving.sum()) + 1, dtype=np.int32)
     data_vars = {
         name: xr.Variable(("cycle",), columns[name], {"units": units, "long_name": long_name})
         for name, (units, long_name) in CYCLE_VARIABLES.items()
     }
+    data_vars["dissipated_energy"].attrs["computed_from"] = (
+        "loop_area (no drive_work history)" if histories["drive_work"] is None else "drive_work (energy ledger)"
+    )
+    ramp_count = int(in_ramp.sum())  # the ramp's cycles come first
     start = steady_state_start(
-        columns["dissipated_energy"],
+        columns["dissipated_energy"][ramp_count:],
         relative_tolerance=relative_tolerance,
         minimum_cycles=minimum_steady_cycles,
     )
     steady = np.zeros(cycle_numbers.size, dtype=np.int8)
     if start is not None:
-        steady[start:] = 1
+        steady[ramp_count + start :] = 1
+    data_vars["in_drive_ramp"] = xr.Variable(
+        ("cycle",),
+        in_ramp.astype(np.int8),
+        {
+            "long_name": "cycle lies inside the drive's amplitude ramp (never steady)",
+            "flag_values": np.array([0, 1], dtype=np.int8),
+            "flag_meanings": "full_amplitude ramp",
+            "drive_ramp_cycles": drive_ramp_cycles,
+        },
+    )
     data_vars["steady"] = xr.Variable(
         ("cycle",),
         steady,
@@ -371,10 +541,28 @@ def oscillation_samples(dataset: xr.Dataset) -> xr.Dataset:
     return dataset.isel(time=np.concatenate([[first], indices]) if first < indices[0] else indices)
 
 
+def drive_start_time(dataset: xr.Dataset) -> float:
+    """Time [s] the drive began: the first sample of the oscillate stage (the driver samples the stage's start),
+    the first sample of a dataset without ``stage``."""
+    times = np.asarray(dataset["time"].values, dtype=np.float64)
+    if "stage" in dataset.variables:
+        oscillating = np.flatnonzero(np.asarray(dataset["stage"].values) == OSCILLATE_CODE)
+        if oscillating.size:
+            return float(times[oscillating[0]])
+    return float(times[0])
+
+
 def drive_frequency(dataset: xr.Dataset) -> float | None:
     """Drive frequency [Hz] recorded by the backend (attribute ``drive_frequency``), None when absent."""
     value = dataset.attrs.get("drive_frequency")
     return float(value) if value is not None else None
+
+
+def drive_ramp_cycles(dataset: xr.Dataset) -> float:
+    """Cycles over which the drive's amplitude ramps in (attribute ``drive_ramp_cycles``); 0 when absent (runs of
+    a vppsim from before the ramp)."""
+    value = float(dataset.attrs.get("drive_ramp_cycles", 0.0))
+    return value if math.isfinite(value) else 0.0
 
 
 def drive_underpressure(dataset: xr.Dataset) -> float:
@@ -389,6 +577,18 @@ def drive_underpressure(dataset: xr.Dataset) -> float:
     return float(np.median(values)) if values.size else math.nan
 
 
+#: Histories of a run dataset that :func:`cycle_metrics` hands to :func:`cycle_metrics_from_arrays`:
+#: history name -> keyword argument.
+_HISTORY_ARGUMENTS: dict[str, str] = {
+    "drive_work": "drive_work",
+    "friction_dissipation": "friction_dissipation",
+    "damping_dissipation": "damping_dissipation",
+    "force_fixed": "fixed_force",
+    "elastic_energy": "elastic_energy",
+    "link_elastic_energy": "link_elastic_energy",
+}
+
+
 def cycle_metrics(
     dataset: xr.Dataset,
     *,
@@ -399,26 +599,28 @@ def cycle_metrics(
     """Per-cycle loop metrics of a run dataset (see :func:`cycle_metrics_from_arrays`).
 
     Uses the oscillation stage only; the frequency defaults to the run's ``drive_frequency`` attribute and is
-    estimated when that is absent. The ledger variables come from ``friction_dissipation`` +
-    ``damping_dissipation`` and ``drive_work`` when present.
+    estimated when that is absent; the ramp is the run's ``drive_ramp_cycles`` attribute (0 when absent), from
+    the first oscillate sample on. The ledger terms (``drive_work``, ``friction_dissipation``,
+    ``damping_dissipation``), ``force_fixed``, ``elastic_energy`` and ``link_elastic_energy`` are used where the
+    dataset has them.
     """
     samples = oscillation_samples(dataset)
     for name in ("displacement", "force"):
         if name not in samples.variables:
             raise LoopDataError(f"The dataset has no '{name}' variable; a loop needs displacement and force.")
-    ledger = None
-    if "friction_dissipation" in samples.variables and "damping_dissipation" in samples.variables:
-        ledger = samples["friction_dissipation"].values + samples["damping_dissipation"].values
+    histories = {
+        argument: samples[name].values for name, argument in _HISTORY_ARGUMENTS.items() if name in samples.variables
+    }
     return cycle_metrics_from_arrays(
         samples["time"].values,
         samples["displacement"].values,
         samples["force"].values,
         frequency=frequency if frequency is not None else drive_frequency(dataset),
-        ledger_dissipation=ledger,
-        drive_work=samples["drive_work"].values if "drive_work" in samples.variables else None,
-        fixed_force=samples["force_fixed"].values if "force_fixed" in samples.variables else None,
+        drive_ramp_cycles=drive_ramp_cycles(dataset),
+        drive_start_time=drive_start_time(dataset),
         relative_tolerance=relative_tolerance,
         minimum_steady_cycles=minimum_steady_cycles,
+        **histories,
     )
 
 
@@ -431,7 +633,7 @@ def add_cycle_metrics(dataset: xr.Dataset, **options: Any) -> xr.Dataset:
 
 
 #: The variables :func:`add_cycle_metrics` stores in a run.nc, on its ``cycle`` dimension.
-STORED_CYCLE_VARIABLES: tuple[str, ...] = (*CYCLE_VARIABLES, "steady")
+STORED_CYCLE_VARIABLES: tuple[str, ...] = (*CYCLE_VARIABLES, "in_drive_ramp", "steady")
 
 #: Attribute of a finished run.nc whose loop metrics could not be computed: "not computed: <why>"
 #: (written by :func:`vppsim.pipeline._with_cycle_metrics`).
@@ -476,14 +678,16 @@ def run_cycle_metrics(dataset: xr.Dataset, *, frequency: float | None = None) ->
 
 
 def steady_cycle_mask(metrics: xr.Dataset) -> np.ndarray:
-    """Boolean (n_cycles,) mask of the steady cycles; without a steady state, the last
-    ``minimum_steady_cycles`` cycles (or all when fewer) stand in for it."""
+    """Boolean (n_cycles,) mask of the steady cycles; without a steady state, the last ``minimum_steady_cycles``
+    cycles after the drive's ramp (or all of those when fewer) stand in for it. Cycles inside the ramp are never
+    in the mask, so a run of ramp cycles only has an empty one."""
     steady = np.asarray(metrics["steady"].values, dtype=bool)
     if steady.any():
         return steady
     count = int(metrics["steady"].attrs.get("minimum_steady_cycles", DEFAULT_MINIMUM_STEADY_CYCLES))
+    after_ramp = np.flatnonzero(~np.asarray(metrics["in_drive_ramp"].values, dtype=bool))
     fallback = np.zeros(steady.size, dtype=bool)
-    fallback[-count:] = True
+    fallback[after_ramp[-count:]] = True
     return fallback
 
 
@@ -505,6 +709,60 @@ def steady_state_statistics(metrics: xr.Dataset) -> dict[str, dict[str, Any]]:
     return statistics
 
 
+def quasi_static_warnings(dataset: xr.Dataset) -> list[str]:
+    """Sentences (one warning each, [] when none applies) on a run dataset whose drive was not the quasi-static,
+    friction-made loop it is meant to be, judged on the steady cycles (:func:`steady_cycle_mask`) of the cycle
+    metrics it holds (:func:`add_cycle_metrics`) and on its ``inertial_number`` attribute:
+
+    * the mean ``quasi_static_indicator`` above :data:`QUASI_STATIC_INDICATOR_LIMIT` (the sample's inertia loads
+      its two ends differently);
+    * ``inertial_number`` above :data:`QUASI_STATIC_INERTIAL_NUMBER` (the granular flow is rate dependent);
+    * the mean ``damping_share`` above :data:`DAMPING_SHARE_LIMIT` (local damping, not friction, makes part of
+      E_d).
+
+    A dataset without cycle metrics (none computed, or no full cycle) is judged on its inertial number alone;
+    NaN metrics (a run.nc without force_fixed or the ledger) warn of nothing.
+    """
+    found = []
+    inertial_number = float(dataset.attrs.get("inertial_number", math.nan))
+    if inertial_number > QUASI_STATIC_INERTIAL_NUMBER:
+        scaling = float(dataset.attrs.get("granule_mass_scaling", math.nan))
+        with_scaling = f" with the granules' mass scaling S_g = {scaling:g}" if math.isfinite(scaling) else ""
+        found.append(
+            f"the drive is not quasi-static: its inertial number I = {inertial_number:.3g}{with_scaling} is above "
+            f"{QUASI_STATIC_INERTIAL_NUMBER:g}, where a granular packing's friction starts to depend on the rate, "
+            "so the loop and E_d depend on the drive frequency; lower excitation.frequency or "
+            "numerics.mass_scaling.granules"
+        )
+    metrics = stored_cycle_metrics(dataset)
+    if metrics is None:
+        return found
+    mask = steady_cycle_mask(metrics)
+    if not mask.any():
+        return found
+    cycles = ", ".join(str(int(number)) for number in metrics["cycle"].values[mask])
+    statistics = steady_state_statistics(metrics)
+    indicator = statistics["quasi_static_indicator"]["mean"]
+    if indicator > QUASI_STATIC_INDICATOR_LIMIT:
+        found.append(
+            f"the drive is not quasi-static: over the steady cycles ({cycles}) the forces on the driven and the "
+            f"fixed side of the damper differ by {indicator:.3g} of the peak force (mean quasi_static_indicator, "
+            f"above {QUASI_STATIC_INDICATOR_LIMIT:g}; the weight alone is far less), so the sample's inertia loads "
+            "its two ends differently and shapes the loop; lower excitation.frequency or "
+            "numerics.mass_scaling.granules"
+        )
+    share = statistics["damping_share"]["mean"]
+    if share > DAMPING_SHARE_LIMIT:
+        damping = float(dataset.attrs.get("local_damping_oscillate", math.nan))
+        setting = f" (numerics.local_damping.oscillate = {damping:g})" if math.isfinite(damping) else ""
+        found.append(
+            f"local damping{setting} dissipates {share:.1%} of the loop's dissipation over the steady cycles "
+            f"({cycles}), above the {DAMPING_SHARE_LIMIT:.0%} a friction loop allows (mean damping_share): that part "
+            "of E_d is numerical, not the granules' friction; lower numerics.local_damping.oscillate"
+        )
+    return found
+
+
 def _json_number(value: float) -> float | None:
     """NaN and infinities are not JSON; they become null."""
     return float(value) if math.isfinite(value) else None
@@ -514,19 +772,22 @@ def summary(metrics: xr.Dataset, *, source: str | None = None) -> dict[str, Any]
     """JSON-serialisable summary of per-cycle metrics (the output of ``vppsim metrics FILE --json``).
 
     Keys: ``source``, ``cycles``, ``steady_state_reached``, ``steady_cycles`` (cycle numbers averaged over),
-    ``steady`` ({metric: {mean, std, units}}), ``per_cycle`` ({metric: [values]}), ``units`` ({metric: units}).
+    ``drive_ramp_cycles`` (cycle numbers inside the drive's amplitude ramp), ``steady`` ({metric: {mean, std,
+    units}}), ``per_cycle`` ({metric: [values]}), ``units`` ({metric: units}).
     """
     mask = steady_cycle_mask(metrics)
     statistics = steady_state_statistics(metrics)
     per_cycle = {
         name: [_json_number(float(value)) for value in metrics[name].values] for name in CYCLE_VARIABLES
     }
+    in_ramp = np.asarray(metrics["in_drive_ramp"].values, dtype=bool)
     return {
         "source": source,
         "cycles": int(metrics.sizes["cycle"]),
         "steady_state_reached": bool(metrics["steady"].attrs.get("steady_state_reached", int(mask.any()))),
         "steady_relative_tolerance": float(metrics["steady"].attrs.get("steady_relative_tolerance", math.nan)),
         "steady_cycles": [int(number) for number in metrics["cycle"].values[mask]],
+        "drive_ramp_cycles": [int(number) for number in metrics["cycle"].values[in_ramp]],
         "steady": {
             name: {"mean": _json_number(entry["mean"]), "std": _json_number(entry["std"]), "units": entry["units"]}
             for name, entry in statistics.items()
