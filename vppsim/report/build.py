@@ -1,5 +1,6 @@
 """``make_report``: figures (PNG + PDF), ``metrics.csv``, ``cycle_metrics.csv`` and one self-contained
-``report.html`` (figures embedded as base64 PNG) for one or many runs."""
+``report.html`` (figures embedded as base64 PNG) for one or many runs: the runs' warnings in a box on top, the
+steady loop metrics, one table of per-cycle metrics per run, the figures and the provenance."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import xarray as xr
 from ruamel.yaml import YAML, YAMLError
 
 from vppsim import __version__
-from vppsim.analysis.catalog import provenance
+from vppsim.analysis.catalog import provenance, run_warnings
 from vppsim.analysis.loops import (
     CYCLE_VARIABLES,
     STEADY_METRICS,
@@ -58,15 +59,38 @@ PROVENANCE_COLUMNS: dict[str, str] = {
     "host": "host",
 }
 
+PERCENT = 100.0  # 1 -> %
+
 #: Metrics table of the HTML page: metric -> (heading, display scale from SI).
 DISPLAYED_METRICS: dict[str, tuple[str, float]] = {
     "dissipated_energy": ("E<sub>d</sub> [mJ]", MILLIJOULE),
-    "ledger_dissipated_energy": ("ledger dissipation [mJ]", MILLIJOULE),
+    "loop_area": ("loop area [mJ]", MILLIJOULE),
+    "cycle_friction_dissipation": ("friction [mJ]", MILLIJOULE),
+    "cycle_damping_dissipation": ("local damping [mJ]", MILLIJOULE),
+    "damping_share": ("damping share [%]", PERCENT),
+    "foil_elastic_share": ("foil elastic share at peak [%]", PERCENT),
+    "quasi_static_indicator": ("quasi-static indicator [-]", 1.0),
     "peak_force": ("peak force [N]", 1.0),
     "secant_stiffness": ("k<sub>sec</sub> [kN/m]", 1e-3),
     "loss_factor": ("η [-]", 1.0),
     "equivalent_damping_ratio": ("ζ<sub>eq</sub> [-]", 1.0),
     "equivalent_viscous_damping": ("c<sub>eq</sub> [N s/m]", 1.0),
+}
+
+#: Per-cycle table of each run on the HTML page: metric -> (heading, display scale from SI).
+DISPLAYED_CYCLE_METRICS: dict[str, tuple[str, float]] = {
+    name: DISPLAYED_METRICS[name]
+    for name in (
+        "dissipated_energy",
+        "loop_area",
+        "cycle_friction_dissipation",
+        "cycle_damping_dissipation",
+        "damping_share",
+        "foil_elastic_share",
+        "quasi_static_indicator",
+        "peak_force",
+        "secant_stiffness",
+    )
 }
 
 
@@ -178,14 +202,17 @@ def _write_metrics_csv(runs: list[RunView], paths: list[Path], out_dir: Path) ->
     with open(cycles_path, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
         names = list(CYCLE_VARIABLES)
-        writer.writerow(["run", "underpressure [Pa]", "cycle", "steady", *(f"{n} [{CYCLE_VARIABLES[n][0]}]" for n in names)])
+        writer.writerow(["run", "underpressure [Pa]", "cycle", "steady", "in_drive_ramp",
+                         *(f"{n} [{CYCLE_VARIABLES[n][0]}]" for n in names)])
         for run in runs:
             if run.metrics is None:
                 continue
             steady = steady_cycle_mask(run.metrics)
+            in_ramp = run.metrics["in_drive_ramp"].values
             for index, cycle in enumerate(run.metrics["cycle"].values):
                 values = [float(run.metrics[name].values[index]) for name in names]
-                writer.writerow([run.label, run.underpressure, int(cycle), int(steady[index]), *values])
+                writer.writerow([run.label, run.underpressure, int(cycle), int(steady[index]), int(in_ramp[index]),
+                                 *values])
     return summary_path, cycles_path
 
 
@@ -214,6 +241,48 @@ def _metrics_table(runs: list[RunView]) -> str:
         '<table class="metrics"><thead><tr><th>run</th><th>underpressure [kPa]</th><th>steady cycles</th>'
         f"{headings}<th>note</th></tr></thead><tbody>{''.join(rows)}</tbody></table>"
     )
+
+
+def _cycle_states(metrics: xr.Dataset) -> list[str]:
+    """Per cycle: 'ramp' (inside the drive's amplitude ramp), 'steady' (a steady cycle, or one of the last cycles
+    standing in for a steady state not reached), else 'transient'."""
+    steady = steady_cycle_mask(metrics)
+    in_ramp = metrics["in_drive_ramp"].values.astype(bool)
+    return ["ramp" if ramp else ("steady" if counted else "transient") for ramp, counted in zip(in_ramp, steady)]
+
+
+def _cycle_table(run: RunView) -> str:
+    """The per-cycle metrics of one run (:data:`DISPLAYED_CYCLE_METRICS`), one row per cycle."""
+    headings = "".join(f"<th>{heading}</th>" for heading, _ in DISPLAYED_CYCLE_METRICS.values())
+    rows = []
+    for index, state in enumerate(_cycle_states(run.metrics)):
+        cells = [f"<td>{int(run.metrics['cycle'].values[index])}</td>", f"<td>{state}</td>"]
+        for name, (_, scale) in DISPLAYED_CYCLE_METRICS.items():
+            cells.append(f"<td>{_format_number(float(run.metrics[name].values[index]) * scale)}</td>")
+        rows.append(f'<tr class="{state}">{"".join(cells)}</tr>')
+    reached = bool(run.metrics["steady"].attrs.get("steady_state_reached", 0))
+    note = "" if reached else " (no steady state: the last cycles after the ramp stand in for it)"
+    return (
+        f"<h3>{html.escape(run.label)}{note}</h3>"
+        f'<table class="cycles"><thead><tr><th>cycle</th><th>state</th>{headings}</tr></thead>'
+        f"<tbody>{''.join(rows)}</tbody></table>"
+    )
+
+
+def _warnings_box(runs: list[RunView]) -> str:
+    """A box listing every run's warnings (the lines of its run.nc ``warnings`` attribute), or saying there are
+    none."""
+    warned = [(run, run_warnings(run.dataset)) for run in runs]
+    warned = [(run, lines) for run, lines in warned if lines]
+    if not warned:
+        return '<div class="warnings none"><p>No run warns.</p></div>'
+    sections = [
+        f"<p><strong>{html.escape(run.label)}</strong></p><ul>"
+        + "".join(f"<li>{html.escape(line)}</li>" for line in lines)
+        + "</ul>"
+        for run, lines in warned
+    ]
+    return f'<div class="warnings"><h2>Warnings</h2>{"".join(sections)}</div>'
 
 
 def _provenance_table(runs: list[RunView], paths: list[Path]) -> str:
@@ -246,6 +315,11 @@ th { background: #f0f0f0; }
 figure { margin: 1.5em 0; }
 img { max-width: 100%; }
 figcaption { color: #555; font-size: 0.9em; }
+.warnings { border: 2px solid #c77700; background: #fff4e0; padding: 0.5em 1em; margin: 1em 0; }
+.warnings.none { border-color: #8ab58a; background: #f0f8f0; }
+.warnings h2 { margin: 0.2em 0; color: #8a4b00; }
+tr.ramp td { color: #888; }
+tr.steady td { font-weight: bold; }
 """
 
 
@@ -290,8 +364,18 @@ def make_report(paths: list[Path], out_dir: Path) -> Path:
         "standard deviations over the steady cycles; per-cycle values are in "
         f'<a href="{CYCLE_METRICS_FILE}">{CYCLE_METRICS_FILE}</a>, run values in '
         f'<a href="{METRICS_FILE}">{METRICS_FILE}</a> (SI units).</p>',
+        _warnings_box(runs),
         "<h2>Loop metrics</h2>",
+        "<p>E<sub>d</sub> is the drive's work per cycle from the energy ledger (exact); the loop area, the sampled "
+        "∮ F dx, is its cross-check. Friction and local damping are the ledger's dissipation per cycle, the damping "
+        "share damping / (friction + damping); the foil elastic share is the foil links' part of the elastic energy "
+        "at the cycle's largest displacement; the quasi-static indicator is max |F − F<sub>fixed</sub>| / F<sub>peak"
+        "</sub> over the cycle (0 in a quasi-static drive, weight aside).</p>",
         _metrics_table(runs),
+        "<h2>Per cycle</h2>",
+        "<p>Bold: the steady cycles the means are taken over; grey: cycles inside the drive's amplitude ramp (never "
+        "steady).</p>",
+        *(_cycle_table(run) for run in runs if run.metrics is not None),
         "<h2>Figures</h2>",
         *(_embedded_figure(png, caption) for png, caption in figures),
         "<h2>Provenance</h2>",

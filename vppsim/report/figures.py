@@ -31,6 +31,7 @@ LEDGER_TERMS: dict[str, str] = {
     "gravity_work": "gravity work",
     "kinetic_energy": "kinetic energy",
     "elastic_energy": "elastic energy",
+    "link_elastic_energy": "elastic energy of the foil links",
     "friction_dissipation": "friction dissipation",
     "damping_dissipation": "local-damping dissipation",
 }
@@ -130,31 +131,66 @@ def hysteresis_loops(runs: list[RunView]) -> Figure:
     return figure
 
 
+def _shade_ramp_cycles(axes, metrics: xr.Dataset) -> None:
+    """A grey band over the cycles inside the drive's amplitude ramp (cycle numbers ± 0.5)."""
+    ramp_cycles = metrics["cycle"].values[metrics["in_drive_ramp"].values.astype(bool)]
+    if ramp_cycles.size:
+        axes.axvspan(ramp_cycles.min() - 0.5, ramp_cycles.max() + 0.5, color="0.92", zorder=0)
+
+
 def dissipated_energy_per_cycle(runs: list[RunView]) -> Figure:
-    """Loop area per cycle (markers; filled = steady) against the ledger's dissipation per cycle (dashed)."""
-    figure = new_figure(7.0, 4.2)
-    axes = figure.add_subplot()
+    """Top: E_d per cycle (the drive's work; markers, filled = steady) with the sampled loop area (crosses) and
+    the ledger's friction (dashed) and local-damping (dotted) dissipation. Bottom: the damping share, the foil's
+    elastic share at peak displacement [%] and the quasi-static indicator (right axis). Cycles inside the drive's
+    amplitude ramp are shaded."""
+    figure = new_figure(7.0, 6.4)
+    energy_axes, share_axes = figure.subplots(2, 1, sharex=True, height_ratios=(3, 2))
+    indicator_axes = share_axes.twinx()
     norm, colour_map = _colour_scale(runs)
     for run in runs:
         if run.metrics is None:
             continue
         colour = _run_colour(run, norm, colour_map)
-        cycles = run.metrics["cycle"].values
-        energy = run.metrics["dissipated_energy"].values * MILLIJOULE
-        steady = steady_cycle_mask(run.metrics)
-        axes.plot(cycles, energy, color=colour, linewidth=1.0, label=run.label)
-        axes.plot(cycles[steady], energy[steady], "o", color=colour, markersize=5)
-        axes.plot(cycles[~steady], energy[~steady], "o", color=colour, markerfacecolor="white", markersize=5)
-        ledger = run.metrics["ledger_dissipated_energy"].values * MILLIJOULE
-        if np.isfinite(ledger).any():
-            axes.plot(cycles, ledger, "--", color=colour, linewidth=0.9)
-    axes.set_xlabel("cycle")
-    axes.xaxis.set_major_locator(MaxNLocator(integer=True))
-    axes.set_ylabel("dissipated energy per cycle [mJ]")
-    axes.set_title("Loop area (solid, filled = steady) and ledger dissipation (dashed)")
-    axes.set_ylim(bottom=0.0)
+        metrics = run.metrics
+        cycles = metrics["cycle"].values
+        _shade_ramp_cycles(energy_axes, metrics)
+        _shade_ramp_cycles(share_axes, metrics)
+        energy = metrics["dissipated_energy"].values * MILLIJOULE
+        steady = steady_cycle_mask(metrics)
+        energy_axes.plot(cycles, energy, color=colour, linewidth=1.0, label=run.label)
+        energy_axes.plot(cycles[steady], energy[steady], "o", color=colour, markersize=5)
+        energy_axes.plot(cycles[~steady], energy[~steady], "o", color=colour, markerfacecolor="white", markersize=5)
+        energy_axes.plot(cycles, metrics["loop_area"].values * MILLIJOULE, "x", color=colour, markersize=6)
+        energy_axes.plot(cycles, metrics["cycle_friction_dissipation"].values * MILLIJOULE, "--", color=colour,
+                         linewidth=0.9)
+        energy_axes.plot(cycles, metrics["cycle_damping_dissipation"].values * MILLIJOULE, ":", color=colour,
+                         linewidth=1.2)
+        share_axes.plot(cycles, metrics["damping_share"].values * 100.0, ":", marker="s", markersize=3.5,
+                        color=colour, linewidth=1.0)
+        share_axes.plot(cycles, metrics["foil_elastic_share"].values * 100.0, "-", marker="^", markersize=3.5,
+                        color=colour, linewidth=1.0)
+        indicator_axes.plot(cycles, metrics["quasi_static_indicator"].values, "-.", marker="d", markersize=3.5,
+                            color=colour, linewidth=0.8, alpha=0.7)
+    energy_axes.set_ylabel("energy per cycle [mJ]")
+    energy_axes.set_title(
+        "E_d = drive work (solid, filled = steady), loop area (x), friction (dashed), local damping (dotted); "
+        "grey: drive ramp",
+        fontsize="small",
+    )
+    energy_axes.set_ylim(bottom=0.0)
     if len(runs) <= 8:
-        axes.legend(fontsize="small")
+        energy_axes.legend(fontsize="small")
+    share_axes.set_xlabel("cycle")
+    share_axes.xaxis.set_major_locator(MaxNLocator(integer=True))
+    share_axes.set_ylabel("share [%]")
+    share_axes.set_ylim(bottom=0.0)
+    share_axes.set_title(
+        "damping share (squares), foil elastic share at peak (triangles); quasi-static indicator (diamonds, right)",
+        fontsize="small",
+    )
+    indicator_axes.set_ylabel("quasi-static indicator [-]")
+    indicator_axes.set_ylim(bottom=0.0)
+    figure.suptitle("Dissipated energy per cycle")
     return figure
 
 
@@ -221,7 +257,7 @@ def energy_ledger(run: RunView) -> Figure:
     dataset = run.dataset
     time = dataset["time"].values
     for name, label in LEDGER_TERMS.items():
-        if name in dataset:
+        if name in dataset and np.isfinite(dataset[name].values).any():  # an older run.nc reads NaN for later ones
             terms_axes.plot(time, dataset[name].values * MILLIJOULE, label=label, linewidth=1.1)
     _shade_stages(terms_axes, dataset, labelled=True)
     terms_axes.set_ylabel("energy [mJ]")
