@@ -218,10 +218,13 @@ def _print_metrics(run_directory: Path) -> None:
     summary = metrics_for_file(run_directory)
     label = "steady cycles" if summary.get("steady_state_reached") else "last cycles (no steady state)"
     typer.echo(f"  {summary.get('cycles', 0)} cycles; {label} {summary.get('steady_cycles')}:")
-    for name in ("dissipated_energy", "peak_force", "secant_stiffness", "loss_factor"):
+    for name in ("dissipated_energy", "peak_force", "secant_stiffness", "loss_factor", "damping_share",
+                 "foil_elastic_share", "quasi_static_indicator"):
         value = summary.get("steady", {}).get(name)
-        if value:
-            typer.echo(f"    {name:<18} {value['mean']:.4g} ± {value['std']:.2g} {value['units']}")
+        if value and value["mean"] is not None:
+            typer.echo(f"    {name:<22} {value['mean']:.4g} ± {value['std'] or 0.0:.2g} {value['units']}")
+    for warning in summary.get("warnings", []):
+        typer.echo(f"  warning: {warning}")
 
 
 def _report(paths: list[Path], out: Path) -> Path:
@@ -251,15 +254,17 @@ def metrics(
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the metrics as JSON.")] = False,
 ) -> None:
-    """Loop metrics per cycle and at steady state: dissipated energy, peak force, secant stiffness, loss factor."""
+    """Loop metrics per cycle and at steady state: dissipated energy (the drive's work; the loop area beside it),
+    friction and local-damping dissipation, damping share, the foil's elastic share at peak, quasi-static
+    indicator, peak force, secant stiffness, loss factor; and the run's warnings."""
     from vppsim.analysis import metrics_for_file
+    from vppsim.analysis.catalog import format_metrics
 
     summary = metrics_for_file(path, frequency=frequency)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
         return
-    for key, value in summary.items():
-        typer.echo(f"{key}: {value}")
+    typer.echo(format_metrics(summary))
 
 
 @app.command("ls")
@@ -289,6 +294,11 @@ def list_results(
     console = Console(soft_wrap=False, width=width)
     console.print(table)
     console.print(run_totals(listings), markup=False, highlight=False)
+    for listing in listings:
+        if listing.warnings:
+            count = len(listing.warnings)
+            console.print(f"run {listing.identifier[:8]}: {count} warning{'s' if count > 1 else ''} (vppsim metrics "
+                          f"{listing.directory} lists them)", markup=False, highlight=False)
 
 
 @app.command()
