@@ -133,8 +133,9 @@ BOUNDARY_SLACK = 1e-3
 #: weight is below 1e-3 of the peak force in the shipped studies (quick: 1.4 g of granules, 0.014 N against
 #: F_peak ≈ 46 N), so an indicator above 0.05 is inertia: the two ends of the sample are loaded 5 % apart, and
 #: the friction inside it, proportional to the normal forces, with them, an error of the size of the 5 %
-#: cycle-to-cycle tolerance of the steady state. Lower than 0.05 the largest difference over a cycle of two
-#: sampled contact-force sums would flag the force chatter of a loose packing rather than inertia.
+#: cycle-to-cycle tolerance of the steady state. Measured (numba, seed 1): the quick study at its defaults, at the
+#: quasi-static bound I = 1e-3, has 0.0085 in its last cycles, so a drive the inertial number calls quasi-static
+#: stays a factor 6 below the limit (the largest difference over a cycle includes the contact forces' chatter).
 QUASI_STATIC_INDICATOR_LIMIT = 0.05
 
 #: Quasi-static bound of the inertial number I = γ̇ d √(ρ S_g / p) (GDR MiDi 2004: below 1e-3 a granular flow's
