@@ -18,22 +18,19 @@ import xarray as xr
 from vppsim.engine.result import STAGE_CODES
 from vppsim.sweep.workers import WORKER_CACHE_VARIABLE
 from vppsim_tests_seeds import seed
+from vppsim_tests_shared_fixtures import load_test_module
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 QUICK_STUDY = REPOSITORY / "studies" / "quick.yaml"
 VPPSIM = Path(sys.executable).with_name("vppsim")
 
-#: The quick study shrunk to a few seconds a run (40 granules in a lower envelope, a short fill and hold, two
-#: drive cycles at 100 Hz), with explicit cheap numerics (one thread, mass scaling 100, local damping 0.2 in every
-#: stage) so that the defaults' changes do not change what these tests cost.
+_real_runs = load_test_module("vppsim_tests_real_runs", "real_runs.py")
+
+#: The suite's tiny quick study (tests/store/real_runs.py: 40 granules, a short fill and hold, two drive cycles at
+#: 100 Hz) without its snapshots and seed (each test sets its seeds), with explicit cheap numerics (one thread, mass
+#: scaling 100, local damping 0.2 in every stage) so that changes of the defaults do not change what these cost.
 FIT_OVERRIDES: tuple[str, ...] = (
-    "excitation.cycles=2",
-    "excitation.frequency=100",
-    "granules.count=40",
-    "geometry.envelope_height=0.012",
-    "stages.fill.max_time=0.04",
-    "loading.ramp_time=0.005",
-    "loading.hold_max_time=0.01",
+    *(item for item in _real_runs.TINY_OVERRIDES if not item.startswith(("output.snapshot_frames", "numerics.seed"))),
     "numerics.threads=1",
     "numerics.mass_scaling=100",
     "numerics.local_damping=0.2",
@@ -69,11 +66,9 @@ def write_loop_csv(run_directory: Path, path: Path) -> Path:
 @pytest.fixture(scope="session", autouse=True)
 def fit_worker_cache_root(tmp_path_factory):
     """The session's root of the sweep workers' Numba cache slots (not the user's cache directory)."""
-    root = tmp_path_factory.mktemp("fit-worker-cache")
-    patch = pytest.MonkeyPatch()
-    patch.setenv(WORKER_CACHE_VARIABLE, str(root))
-    yield root
-    patch.undo()
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(WORKER_CACHE_VARIABLE, str(tmp_path_factory.mktemp("fit-worker-cache")))
+        yield
 
 
 @pytest.fixture(scope="session")

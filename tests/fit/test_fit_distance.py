@@ -36,7 +36,7 @@ def test_the_branches_are_the_two_halves_of_the_ellipse():
     np.testing.assert_allclose(shape.rising, STIFFNESS * shape.grid + viscous, rtol=0, atol=2e-3 * viscous.max())
     np.testing.assert_allclose(shape.falling, STIFFNESS * shape.grid - viscous, rtol=0, atol=2e-3 * viscous.max())
     assert shape.dissipated_energy == pytest.approx(math.pi * DAMPING * omega * AMPLITUDE**2, rel=1e-3)
-    assert shape.frequency == pytest.approx(FREQUENCY, rel=1e-6)
+    assert shape.amplitude == pytest.approx(AMPLITUDE, rel=1e-6)
 
 
 def test_same_loop_is_at_distance_zero_and_a_scaled_loop_at_its_relative_errors():

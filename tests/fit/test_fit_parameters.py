@@ -15,10 +15,9 @@ def test_a_narrow_range_is_linear_and_a_decade_is_logarithmic():
     modulus = parse_parameter_range("granules.young_modulus=1e8:1e10")
     assert modulus.log
     assert modulus.from_unit(0.5) == pytest.approx(1e9, rel=1e-12)
-    assert modulus.to_unit(1e9) == pytest.approx(0.5, rel=1e-12)
     assert not parse_parameter_range("granules.young_modulus=1e8:1e10:linear").log
     assert parse_parameter_range("loading.underpressure=3e4:9e4:log").log
-    assert friction.from_unit(friction.to_unit(0.42)) == pytest.approx(0.42, rel=1e-12)
+    assert friction.from_unit(0.5) == pytest.approx(0.5, rel=1e-12)
     assert math.isclose(friction.from_unit(1.0), 0.7)
 
 

@@ -28,6 +28,7 @@ import fcntl
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -413,8 +414,11 @@ def _importances(study) -> tuple[dict[str, float], str]:
     import optuna
 
     try:
-        evaluator = optuna.importance.PedAnovaImportanceEvaluator()
-        return dict(optuna.importance.get_param_importances(study, evaluator=evaluator)), (
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            evaluator = optuna.importance.PedAnovaImportanceEvaluator()
+            importances = optuna.importance.get_param_importances(study, evaluator=evaluator)
+        return dict(importances), (
             "PED-ANOVA (Optuna): how much each parameter's distribution differs between the best trials and all trials"
         )
     except (RuntimeError, ValueError, ZeroDivisionError) as error:
@@ -553,6 +557,7 @@ def summary_document(result: CalibrationResult) -> dict[str, Any]:
         "best_trial": result.best_trial,
         "best_objective": result.best_value,
         "best_terms": result.best_terms,
+        "best_runs": [str(path) for path in result.best_runs],
         "fits": [dataclasses.asdict(fit) for fit in result.fits],
         "noise_floor": result.noise_floor,
         "noise_distances": result.noise_distances,

@@ -52,8 +52,8 @@ RISING_QUARTERS = 0.25
 class LoopShape:
     """A steady loop reduced for comparison: ``grid`` (G,) displacements [m], ``rising`` and ``falling`` (G,)
     branch forces [N] averaged over the steady cycles, the steady means ``dissipated_energy`` [J],
-    ``peak_force`` [N], ``secant_stiffness`` [N/m] and ``loss_factor`` [-], the mean cycle ``amplitude`` [m] and
-    ``frequency`` [Hz], and ``cycles``: how many cycles were averaged."""
+    ``peak_force`` [N], ``secant_stiffness`` [N/m] and ``loss_factor`` [-], and the mean cycle ``amplitude``
+    [m]."""
 
     grid: np.ndarray
     rising: np.ndarray
@@ -63,8 +63,6 @@ class LoopShape:
     secant_stiffness: float
     loss_factor: float
     amplitude: float
-    frequency: float
-    cycles: int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,8 +127,6 @@ def loop_shape(
         secant_stiffness=steady_mean("secant_stiffness"),
         loss_factor=steady_mean("loss_factor"),
         amplitude=amplitude,
-        frequency=steady_mean("angular_frequency") / (2.0 * math.pi),
-        cycles=int(steady.sum()),
     )
 
 
@@ -178,8 +174,6 @@ def mean_shape(shapes: Sequence[LoopShape]) -> LoopShape:
         secant_stiffness=mean("secant_stiffness"),
         loss_factor=mean("loss_factor"),
         amplitude=mean("amplitude"),
-        frequency=mean("frequency"),
-        cycles=sum(shape.cycles for shape in shapes),
     )
 
 

@@ -44,12 +44,6 @@ class ParameterRange:
             return math.exp(math.log(self.low) + fraction * (math.log(self.high) - math.log(self.low)))
         return self.low + fraction * (self.high - self.low)
 
-    def to_unit(self, value: float) -> float:
-        """The fraction of the range (0 = low, 1 = high) at ``value``, along its scale; inverse of :meth:`from_unit`."""
-        if self.log:
-            return (math.log(value) - math.log(self.low)) / (math.log(self.high) - math.log(self.low))
-        return (value - self.low) / (self.high - self.low)
-
     @property
     def text(self) -> str:
         """The item as written back: ``FIELD=LOW:HIGH:log`` or ``...:linear``."""

@@ -39,15 +39,14 @@ class Variant:
 
 @dataclasses.dataclass(frozen=True)
 class VariantRun:
-    """How one variant's run ended: its ``directory``, whether it ``completed`` (else ``failure``), whether the
-    finished run was ``reused``, and the ``wall_time`` [s] the worker spent on it (a reused run: ~0)."""
+    """How one variant's run ended: its ``directory``, whether it ``completed`` (else ``failure``), and whether the
+    finished run was ``reused``."""
 
     variant: Variant
     run_id: str
     directory: Path | None
     completed: bool
     reused: bool
-    wall_time: float
     failure: str = ""
 
 
@@ -133,7 +132,7 @@ def parallel_slots(executor: LocalProcessExecutor | DaskExecutor) -> int:
 
 def _variant_run(variant: Variant, run_id: str, outcome: TaskOutcome) -> VariantRun:
     if not outcome.succeeded:
-        return VariantRun(variant, run_id, None, False, False, float("nan"), outcome.error)
+        return VariantRun(variant, run_id, None, False, False, outcome.error)
     result: PointResult = outcome.value
     return VariantRun(
         variant,
@@ -141,6 +140,5 @@ def _variant_run(variant: Variant, run_id: str, outcome: TaskOutcome) -> Variant
         Path(result.directory),
         result.completed,
         result.reused,
-        result.wall_time,
         result.failure if not result.completed else "",
     )
