@@ -47,14 +47,20 @@ def vppsim(*arguments: str, check: bool = True) -> subprocess.CompletedProcess:
         ["nice", "-n", "19", str(VPPSIM), *arguments], capture_output=True, text=True, cwd=REPOSITORY, timeout=3600
     )
     if check:
-        assert completed.returncode == 0, f"vppsim {' '.join(arguments)} failed:\n{completed.stdout}\n{completed.stderr}"
+        command = " ".join(arguments)
+        assert completed.returncode == 0, f"vppsim {command} failed:\n{completed.stdout}\n{completed.stderr}"
     return completed
 
 
 def write_loop_csv(run_directory: Path, path: Path) -> Path:
-    """The drive stage of a run as a measured-loop CSV (time, displacement, force), read with plain xarray."""
+    """The drive stage of a run after its amplitude ramp as a measured-loop CSV (time, displacement, force), read
+    with plain xarray: a measured loop carries no flag of a ramp, so its cycles are left out."""
     with xr.open_dataset(run_directory / "run.nc") as dataset:
-        driving = np.asarray(dataset["stage"].values) == STAGE_CODES["oscillate"]
+        ramping = np.asarray(dataset["in_drive_ramp"].values, dtype=bool)
+        after_ramp = float(np.asarray(dataset["cycle_start_time"].values)[~ramping][0])
+        driving = (np.asarray(dataset["stage"].values) == STAGE_CODES["oscillate"]) & (
+            np.asarray(dataset["time"].values) >= after_ramp
+        )
         columns = [np.asarray(dataset[name].values)[driving] for name in ("time", "displacement", "force")]
     with open(path, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)

@@ -39,7 +39,8 @@ def test_known_values_are_recovered_within_10_percent_or_the_stated_noise_spread
         # trials the noise cannot tell from the best.
         accepted_low = min(fit["spread_low"], true * (1 - RECOVERY_TOLERANCE))
         accepted_high = max(fit["spread_high"], true * (1 + RECOVERY_TOLERANCE))
-        assert abs(fit["best"] - true) <= RECOVERY_TOLERANCE * true or fit["spread_low"] <= true <= fit["spread_high"], fit
+        within_tolerance = abs(fit["best"] - true) <= RECOVERY_TOLERANCE * true
+        assert within_tolerance or fit["spread_low"] <= true <= fit["spread_high"], fit
         assert accepted_low <= fit["best"] <= accepted_high
         # ... and that spread must still identify something: it leaves out part of the search range.
         assert accepted_high - accepted_low < 0.75 * (high - low), fit

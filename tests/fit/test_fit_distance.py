@@ -35,7 +35,8 @@ def test_the_branches_are_the_two_halves_of_the_ellipse():
     # Rising (dx/dt > 0) carries +c|dx/dt|, falling -c|dx/dt|, both around the elastic line k x.
     np.testing.assert_allclose(shape.rising, STIFFNESS * shape.grid + viscous, rtol=0, atol=2e-3 * viscous.max())
     np.testing.assert_allclose(shape.falling, STIFFNESS * shape.grid - viscous, rtol=0, atol=2e-3 * viscous.max())
-    assert shape.dissipated_energy == pytest.approx(math.pi * DAMPING * omega * AMPLITUDE**2, rel=1e-3)
+    # E_d is the loop area, pi c omega A^2 for the ellipse.
+    assert shape.loop_area == pytest.approx(math.pi * DAMPING * omega * AMPLITUDE**2, rel=1e-3)
     assert shape.amplitude == pytest.approx(AMPLITUDE, rel=1e-6)
 
 
@@ -48,7 +49,7 @@ def test_same_loop_is_at_distance_zero_and_a_scaled_loop_at_its_relative_errors(
     distance = loop_distance(scaled, measured)
     # Every force 10 % larger: the RMS force error, E_d and k_sec are each 10 % off.
     assert distance.force == pytest.approx(0.1, rel=1e-9)
-    assert distance.dissipated_energy == pytest.approx(0.1, rel=1e-6)
+    assert distance.loop_area == pytest.approx(0.1, rel=1e-6)
     assert distance.secant_stiffness == pytest.approx(0.1, rel=1e-6)
     assert distance.total == pytest.approx(0.3, rel=1e-6)
 
@@ -58,7 +59,7 @@ def test_a_stiffer_loop_moves_the_force_and_stiffness_terms_not_the_energy():
     measured = loop_shape(time, displacement, force, metrics)
     stiffer = loop_shape(*ellipse(stiffness=1.2 * STIFFNESS), grid=measured.grid)
     distance = loop_distance(stiffer, measured)
-    assert distance.dissipated_energy == pytest.approx(0.0, abs=1e-3)
+    assert distance.loop_area == pytest.approx(0.0, abs=1e-3)
     assert distance.secant_stiffness > 0.05
     assert distance.force > 0.05
 
@@ -72,5 +73,5 @@ def test_the_mean_of_seeds_averages_branches_and_metrics():
     middle = loop_shape(time, displacement, force, metrics, low.grid)
     averaged = mean_shape([low, high])
     np.testing.assert_allclose(averaged.rising, middle.rising, rtol=1e-12)
-    assert averaged.dissipated_energy == pytest.approx(middle.dissipated_energy, rel=1e-12)
+    assert averaged.loop_area == pytest.approx(middle.loop_area, rel=1e-12)
     assert loop_distance(averaged, middle).total == pytest.approx(0.0, abs=1e-9)

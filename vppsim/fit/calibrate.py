@@ -320,7 +320,7 @@ class _Calibration:
                 )
             shape = run_loop_shape(run.directory, self.measured.grid)
             distances.append(loop_distance(shape, self.measured).total)
-            energies.append(shape.dissipated_energy)
+            energies.append(shape.loop_area)
         floor = float(np.std(distances, ddof=1))
         spread = float((max(energies) - min(energies)) / abs(np.mean(energies)))
         self.study.set_user_attr("noise_probe_values", dict(values))
@@ -371,7 +371,7 @@ def _label(values: Sequence[tuple[str, float]]) -> str:
 
 def _shape_metrics(shape: LoopShape) -> dict[str, float]:
     return {
-        "dissipated_energy": shape.dissipated_energy,
+        "loop_area": shape.loop_area,
         "peak_force": shape.peak_force,
         "secant_stiffness": shape.secant_stiffness,
         "loss_factor": shape.loss_factor,
@@ -427,7 +427,8 @@ def _importances(study) -> tuple[dict[str, float], str]:
 
 def best_study_text(variants: StudyVariants, values: Sequence[tuple[str, float]], measured_path: Path) -> str:
     """The best study as a full study file (every field written), loadable by ``vppsim run``."""
-    spec = validate_raw(apply_overrides(variants.raw, [*variants.overrides, *(value_override(f, v) for f, v in values)]))
+    fitted = [value_override(field, value) for field, value in values]
+    spec = validate_raw(apply_overrides(variants.raw, [*variants.overrides, *fitted]))
     header = (
         f"# Calibrated by vppsim calibrate to {measured_path}\n"
         f"# fitted: {_label(values)}\n"
@@ -443,8 +444,8 @@ def _trial_rows(study, parameters: Sequence[ParameterRange], best_value: float, 
         value = trial.value if trial.value is not None else math.nan
         row = {"trial": trial.number, "state": trial.state.name, "objective": value}
         row |= {p.field: trial.params.get(p.field, math.nan) for p in parameters}
-        row |= {f"term_{name}": terms.get(name, math.nan) for name in ("force", "dissipated_energy", "secant_stiffness")}
-        row |= {name: metrics.get(name, math.nan) for name in ("dissipated_energy", "peak_force", "secant_stiffness",
+        row |= {f"term_{name}": terms.get(name, math.nan) for name in ("force", "loop_area", "secant_stiffness")}
+        row |= {name: metrics.get(name, math.nan) for name in ("loop_area", "peak_force", "secant_stiffness",
                                                                 "loss_factor")}
         row["seeds"] = " ".join(str(seed) for seed in trial.user_attrs.get("seeds", []))
         row["within_noise_of_best"] = bool(math.isfinite(value) and value <= best_value + margin)
@@ -483,7 +484,8 @@ def calibrate(
         measured = measured_loop_shape(settings.measured_path)
     except MeasuredLoopError as error:
         raise CalibrationError(f"the measured loop cannot be used: {error}") from None
-    overrides = [*settings.overrides, *excitation_overrides(settings.study_path, settings.overrides, settings.measured_path)]
+    drive = excitation_overrides(settings.study_path, settings.overrides, settings.measured_path)
+    overrides = [*settings.overrides, *drive]
     variants = StudyVariants(settings.study_path, overrides, results_root)
     _check_ranges(variants, settings.parameters)
     with _directory_lock(out_dir):
@@ -495,7 +497,8 @@ def calibrate(
             calibration = _Calibration(settings, variants, opened, measured, study, report)
             floor, noise_distances, energy_spread = calibration.noise_floor()
             margin = settings.noise_multiple * floor
-            report(f"noise floor of the objective: {floor:.4g} (seed distances {', '.join(f'{d:.4g}' for d in noise_distances)})")
+            distances = ", ".join(f"{distance:.4g}" for distance in noise_distances)
+            report(f"noise floor of the objective: {floor:.4g} (the seeds' distances {distances})")
             left_running = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
             for start in range(0, len(left_running), batch):
                 report(f"resuming {len(left_running[start:start + batch])} trial(s) a stopped calibration left running")
@@ -539,7 +542,8 @@ def _finish(settings, out_dir, variants, calibration, floor, noise_distances, en
         best_study_text(variants, values, settings.measured_path), out_dir / BEST_STUDY_FILE
     )
     result.files["trials"] = write_text_atomic(csv_text(rows), out_dir / TRIALS_FILE)
-    result.files["summary"] = write_text_atomic(json.dumps(summary_document(result), indent=2) + "\n", out_dir / SUMMARY_FILE)
+    summary = json.dumps(summary_document(result), indent=2) + "\n"
+    result.files["summary"] = write_text_atomic(summary, out_dir / SUMMARY_FILE)
     from vppsim.report.fitting import write_calibration_report
 
     result.files["report"] = write_calibration_report(result, out_dir / "report")

@@ -51,10 +51,12 @@ WorkersOption = Annotated[
 ]
 ClusterOption = Annotated[
     ClusterChoice | None,
-    typer.Option("--cluster", help="Start a Dask cluster: 'local' = a LocalCluster on this machine.", show_default=False),
+    typer.Option("--cluster", help="Start a Dask cluster: 'local' = a LocalCluster on this machine.",
+                 show_default=False),
 ]
 SchedulerOption = Annotated[
-    str | None, typer.Option("--scheduler", help="Run on this existing Dask cluster: tcp://HOST:PORT.", show_default=False)
+    str | None,
+    typer.Option("--scheduler", help="Run on this existing Dask cluster: tcp://HOST:PORT.", show_default=False),
 ]
 ResultsOption = Annotated[Path, typer.Option("--results", help="Run store: the runs go to RESULTS/<study>/<run-id>/.")]
 
@@ -76,7 +78,9 @@ def calibrate(
     overrides: OverridesArgument = None,
     param: ParamOption = (),
     budget: Annotated[int, typer.Option("--budget", min=1, help="Trials in all, resumed ones included.")] = 20,
-    sampler: Annotated[SamplerChoice, typer.Option("--sampler", help="Optuna sampler: TPE or CMA-ES.")] = SamplerChoice.tpe,
+    sampler: Annotated[
+        SamplerChoice, typer.Option("--sampler", help="Optuna sampler: TPE or CMA-ES.")
+    ] = SamplerChoice.tpe,
     sampler_seed: Annotated[int, typer.Option("--sampler-seed", help="Seed of the sampler.")] = 0,
     noise_seeds: Annotated[
         int, typer.Option("--noise-seeds", min=2, help="Seeds of the noise-floor measurement at the study's values.")

@@ -6,7 +6,9 @@ the first and last quarter of a cycle, which starts at an upward zero crossing) 
 each branch's force is resampled on a common displacement grid of :data:`GRID_POINTS` points evenly spaced over
 ±:data:`GRID_EXTENT` of the *measured* loop's amplitude (the turning points, where the branches meet, are left
 out), and the resampled branches are averaged over the steady cycles. The steady means of the dissipated energy
-E_d [J] and the secant stiffness k_sec [N/m] complete the shape.
+E_d [J] and the secant stiffness k_sec [N/m] complete the shape. E_d is the sampled loop area ∮ F dx
+(``loop_area``) for both loops: a measured loop has no energy ledger, so a run's ledger-exact E_d (its drive work)
+would compare two different measures; the two agree up to the sampling error.
 
 The distance of a simulated loop s from the measured loop m is the sum of three relative terms::
 
@@ -51,14 +53,13 @@ RISING_QUARTERS = 0.25
 @dataclasses.dataclass(frozen=True)
 class LoopShape:
     """A steady loop reduced for comparison: ``grid`` (G,) displacements [m], ``rising`` and ``falling`` (G,)
-    branch forces [N] averaged over the steady cycles, the steady means ``dissipated_energy`` [J],
-    ``peak_force`` [N], ``secant_stiffness`` [N/m] and ``loss_factor`` [-], and the mean cycle ``amplitude``
-    [m]."""
+    branch forces [N] averaged over the steady cycles, and the steady means ``loop_area`` [J] (E_d as the sampled
+    loop area), ``peak_force`` [N], ``secant_stiffness`` [N/m], ``loss_factor`` [-] and ``amplitude`` [m]."""
 
     grid: np.ndarray
     rising: np.ndarray
     falling: np.ndarray
-    dissipated_energy: float
+    loop_area: float
     peak_force: float
     secant_stiffness: float
     loss_factor: float
@@ -70,13 +71,13 @@ class LoopDistance:
     """The terms of :func:`loop_distance` (fractions) and their sum ``total``."""
 
     force: float
-    dissipated_energy: float
+    loop_area: float
     secant_stiffness: float
 
     @property
     def total(self) -> float:
         """The objective: the sum of the three terms."""
-        return self.force + self.dissipated_energy + self.secant_stiffness
+        return self.force + self.loop_area + self.secant_stiffness
 
 
 def displacement_grid(amplitude: float) -> np.ndarray:
@@ -95,8 +96,13 @@ def loop_shape(
 ) -> LoopShape:
     """The shape of a loop from its (T,) ``time`` [s], ``displacement`` [m] and ``force`` [N] samples and its
     per-cycle ``metrics`` (:func:`~vppsim.analysis.loops.cycle_metrics_from_arrays` of the same samples), on
-    ``grid`` (default: :func:`displacement_grid` of the loop's own amplitude)."""
+    ``grid`` (default: :func:`displacement_grid` of the loop's own amplitude). Raises LoopDataError when no cycle
+    is steady or stands in for the steady state (a drive of ramp cycles only)."""
     steady = steady_cycle_mask(metrics)
+    if not steady.any():
+        raise LoopDataError(
+            "no cycle of the loop lies after the drive's amplitude ramp; run (or record) more cycles."
+        )
     starts = np.asarray(metrics["cycle_start_time"].values)[steady]
     ends = np.asarray(metrics["cycle_end_time"].values)[steady]
     amplitude = float(np.mean(np.asarray(metrics["amplitude"].values)[steady]))
@@ -122,10 +128,10 @@ def loop_shape(
         grid=grid,
         rising=np.mean(rising, axis=0),
         falling=np.mean(falling, axis=0),
-        dissipated_energy=steady_mean("dissipated_energy"),
+        loop_area=steady_mean("loop_area"),
         peak_force=steady_mean("peak_force"),
         secant_stiffness=steady_mean("secant_stiffness"),
-        loss_factor=steady_mean("loss_factor"),
+        loss_factor=steady_mean("loop_area") / (math.pi * steady_mean("secant_stiffness") * amplitude**2),
         amplitude=amplitude,
     )
 
@@ -169,7 +175,7 @@ def mean_shape(shapes: Sequence[LoopShape]) -> LoopShape:
         grid=first.grid,
         rising=np.mean([shape.rising for shape in shapes], axis=0),
         falling=np.mean([shape.falling for shape in shapes], axis=0),
-        dissipated_energy=mean("dissipated_energy"),
+        loop_area=mean("loop_area"),
         peak_force=mean("peak_force"),
         secant_stiffness=mean("secant_stiffness"),
         loss_factor=mean("loss_factor"),
@@ -190,6 +196,6 @@ def loop_distance(simulated: LoopShape, measured: LoopShape) -> LoopDistance:
     norm = float(np.linalg.norm(reference))
     return LoopDistance(
         force=float(np.linalg.norm(difference)) / norm if norm > 0 else math.inf,
-        dissipated_energy=_relative(simulated.dissipated_energy, measured.dissipated_energy),
+        loop_area=_relative(simulated.loop_area, measured.loop_area),
         secant_stiffness=_relative(simulated.secant_stiffness, measured.secant_stiffness),
     )

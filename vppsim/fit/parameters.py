@@ -92,14 +92,20 @@ def parse_parameter_range(item: str) -> ParameterRange:
         raise ParameterRangeError(f"--param '{item}' has no '='. {_FORMS}")
     parts = [part.strip() for part in bounds.split(":")]
     if len(parts) not in (2, 3):
-        raise ParameterRangeError(f"--param '{item}': give two bounds LOW:HIGH, then optionally :log or :linear. {_FORMS}")
+        raise ParameterRangeError(
+            f"--param '{item}': give two bounds LOW:HIGH, then optionally :log or :linear. {_FORMS}"
+        )
     _check_field(item, field)
     low, high = _number(item, parts[0], "low"), _number(item, parts[1], "high")
     if not low < high:
-        raise ParameterRangeError(f"--param '{item}': the low bound {low!r} must be below the high bound {high!r}. {_FORMS}")
+        raise ParameterRangeError(
+            f"--param '{item}': the low bound {low!r} must be below the high bound {high!r}. {_FORMS}"
+        )
     if len(parts) == 3:
         if parts[2] not in ("log", "linear"):
-            raise ParameterRangeError(f"--param '{item}': the scale '{parts[2]}' is neither 'log' nor 'linear'. {_FORMS}")
+            raise ParameterRangeError(
+                f"--param '{item}': the scale '{parts[2]}' is neither 'log' nor 'linear'. {_FORMS}"
+            )
         log = parts[2] == "log"
     else:
         log = low > 0.0 and high / low >= LOG_SCALE_RATIO

@@ -3,9 +3,9 @@
 SALib draws ``trajectories`` Morris trajectories on a grid of ``levels`` levels of the unit hypercube; each
 coordinate is a fraction of one parameter's range along its scale (log for ranges of a decade or more, see
 :mod:`vppsim.fit.parameters`). Every point of every trajectory is a run of the study (through the sweep
-machinery, :mod:`vppsim.fit.runner`, all at the study's seed; a point that recurs is run once), and SALib's Morris analysis gives, per
-output, each parameter's μ* (mean absolute elementary effect) and σ (their standard deviation: interactions and
-non-linearity). An elementary effect is the change of the output over a step of Δ = levels / (2 (levels − 1)) of
+machinery, :mod:`vppsim.fit.runner`, all at the study's seed; a point that recurs is run once), and SALib's
+Morris analysis gives, per output, each parameter's μ* (mean absolute elementary effect) and σ (their standard
+deviation: interactions and non-linearity). An elementary effect is the change of the output over a step of Δ = levels / (2 (levels − 1)) of
 the range, divided by Δ: μ* is in the output's units per whole range.
 
 **Noise.** The packing changes with the seed, so part of every elementary effect is noise. The study's own point

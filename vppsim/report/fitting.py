@@ -115,7 +115,7 @@ def _calibration_tables(result: CalibrationResult) -> list[str]:
         f"<tr><td>{label}</td><td>{_number(getattr(measured, name) * scale)}</td>"
         f"<td>{_number(getattr(best, name) * scale)}</td></tr>"
         for label, name, scale in (
-            ("E<sub>d</sub> [mJ]", "dissipated_energy", 1e3),
+            ("E<sub>d</sub> as loop area [mJ]", "loop_area", 1e3),
             ("F<sub>peak</sub> [N]", "peak_force", 1.0),
             ("k<sub>sec</sub> [kN/m]", "secant_stiffness", 1e-3),
             ("η [-]", "loss_factor", 1.0),
