@@ -8,6 +8,7 @@ import json
 import pytest
 from conftest import FIT_OVERRIDES, QUICK_STUDY, TRUE_VALUES, vppsim
 
+from vppsim.fit.calibrate import excitation_overrides
 from vppsim.spec.load import load_spec
 from vppsim_tests_seeds import seed_override
 
@@ -58,6 +59,12 @@ def test_known_values_are_recovered_within_10_percent_or_the_stated_noise_spread
     report = (out / "report" / "report.html").read_text()
     assert "Noise floor" in report and f"{summary['noise_floor']:.3g}" in report
     assert (out / "report" / "loop_overlay.png").stat().st_size > 0
+
+
+def test_the_measured_loop_sets_the_drive_the_study_leaves_open(measured_loop):
+    # studies/quick.yaml gives the amplitude (0.4 mm, as measured) but no frequency: the measured 100 Hz is taken.
+    overrides = [item for item in FIT_OVERRIDES if not item.startswith("excitation.frequency=")]
+    assert excitation_overrides(QUICK_STUDY, overrides, measured_loop) == ["excitation.frequency=100.0"]
 
 
 def test_a_study_driven_otherwise_than_the_measured_loop_is_refused(measured_loop, tmp_path):

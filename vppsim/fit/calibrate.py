@@ -64,6 +64,11 @@ SUMMARY_FILE = "calibration.json"
 EXCITATION_TOLERANCE = 0.02
 """Largest relative difference between the study's amplitude or frequency and the measured loop's."""
 
+MEASURED_DRIVE_DIGITS = 4
+"""The measured amplitude and frequency a study takes over are rounded to this many significant digits: the
+measurement's own precision, and a value that runs of the same drive share (a frequency of 19.9999997 Hz would
+give every run a run-id of its own)."""
+
 MINIMUM_SPREAD_TRIALS = 3
 """Fewer completed trials than this within the noise margin of the best: the spread is not resolved."""
 
@@ -94,7 +99,7 @@ class CalibrationSettings:
     budget: int
     sampler: str = "tpe"
     sampler_seed: int = 0
-    noise_seeds: int = 3
+    noise_seeds: int = 5
     max_seeds: int = 3
     noise_multiple: float = 2.0
 
@@ -155,11 +160,11 @@ class CalibrationResult:
 
 def _measured_excitation(path: Path) -> tuple[float, float]:
     """(amplitude [m], frequency [Hz]) of the measured loop: the largest cycle amplitude (a ramped first cycle
-    is smaller) and the median cycle frequency."""
+    is smaller) and the median cycle frequency, each to :data:`MEASURED_DRIVE_DIGITS` significant digits."""
     metrics = metrics_from_csv(path)
     amplitude = float(np.max(metrics["amplitude"].values))
     frequency = float(np.median(metrics["angular_frequency"].values)) / (2.0 * math.pi)
-    return amplitude, frequency
+    return tuple(float(f"{value:.{MEASURED_DRIVE_DIGITS}g}") for value in (amplitude, frequency))
 
 
 def excitation_overrides(study_path: Path, overrides: Sequence[str], measured_path: Path) -> list[str]:
@@ -299,8 +304,8 @@ class _Calibration:
                 evaluation.failure = f"run {run.run_id} (seed {run.variant.seed}) has no loop: {error}"
 
     def noise_floor(self) -> tuple[float, list[float], float]:
-        """(floor, the seeds' distances, relative E_d spread (max - min)/mean) at the probe values; measured once
-        per calibration and kept in the Optuna study."""
+        """(floor, the seeds' distances, relative spread (max - min)/mean of their loop areas) at the probe values;
+        measured once per calibration and kept in the Optuna study."""
         attributes = self.study.user_attrs
         if "noise_distances" in attributes:
             return attributes["noise_floor"], attributes["noise_distances"], attributes["noise_energy_spread"]

@@ -84,7 +84,7 @@ def calibrate(
     sampler_seed: Annotated[int, typer.Option("--sampler-seed", help="Seed of the sampler.")] = 0,
     noise_seeds: Annotated[
         int, typer.Option("--noise-seeds", min=2, help="Seeds of the noise-floor measurement at the study's values.")
-    ] = 3,
+    ] = 5,
     max_seeds: Annotated[
         int, typer.Option("--max-seeds", min=1, help="Seeds a trial within the noise margin of the best averages.")
     ] = 3,

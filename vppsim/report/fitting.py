@@ -133,7 +133,7 @@ def _calibration_tables(result: CalibrationResult) -> list[str]:
         "<h2>Noise floor</h2>",
         f"<p>The study's own values at {len(result.noise_distances)} seeds give objectives "
         f"{', '.join(f'{d:.3g}' for d in result.noise_distances)}: a noise floor (standard deviation) of "
-        f"{result.noise_floor:.3g}; their dissipated energy spreads by {result.noise_energy_spread:.1%} "
+        f"{result.noise_floor:.3g}; their E<sub>d</sub> (loop area) spreads by {result.noise_energy_spread:.1%} "
         "((max − min)/mean). Objectives closer than the margin are not told apart.</p>",
         "<h2>Measured and best loop</h2>",
         f"<table><thead><tr><th>metric</th><th>measured</th><th>best trial</th></tr></thead><tbody>{metrics}</tbody>"
