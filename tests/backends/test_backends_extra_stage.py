@@ -21,10 +21,13 @@ from vppsim.store.dataset import result_to_dataset
 
 QUICK_STUDY = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
 SETTLE_TIME = 0.004  # s
-#: The settle stage between pressurise and drive (on the backends' foil-only run, conftest.FOIL_ONLY_OVERRIDES).
+#: The settle stage between pressurise and drive (on the backends' foil-only run, conftest.FOIL_ONLY_OVERRIDES),
+#: the drive's one cycle without the amplitude ramp: a single ramped cycle holds no full cycle of the sine, so
+#: the quasi-static indicators below could not be measured.
 SETTLE_OVERRIDES = (
     "stages.order=[build, fill, pressurise, settle, oscillate]",
     f"stages.options={{settle: {{duration: {SETTLE_TIME}}}}}",
+    "excitation.ramp_cycles=0",
 )
 
 

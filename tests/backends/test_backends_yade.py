@@ -22,7 +22,7 @@ from vppsim.engine.result import HISTORY_VARIABLES, STAGE_CODES
 from vppsim.engine.yade.backend import INSTALL_COMMAND, YadeBackend
 from vppsim.scene.build import build_protocol, build_scene
 from vppsim.scene.primitives import granular_scene, plane
-from vppsim.scene.protocol import Numerics, OscillateStage, PressuriseStage, Protocol
+from vppsim.scene.protocol import Numerics, OscillateStage, PressuriseStage, Protocol, uniform_stage_numerics
 from vppsim.scene.scene import Motion, ParticleKind
 from vppsim.spec.study import StudySpec
 
@@ -55,20 +55,20 @@ def single_contact_scene():
 
 
 def drive_protocol(amplitude: float, frequency: float, sample_interval: float, time_step: float) -> Protocol:
-    """No fill, no pressure, one drive cycle; no damping, no gravity."""
+    """No fill, no pressure, one drive cycle (no amplitude ramp); physical masses, no damping, no gravity."""
     return Protocol(
         fill=None,
         pressurise=PressuriseStage(
-            underpressure=0.0, ramp_time=0.0, hold_time=0.0, hold_kinetic_energy_ratio=1e-4, hold_max_time=0.0
+            underpressure=0.0, ramp_time=0.0, hold_time=0.0, hold_unbalanced_force=1e-2, hold_max_time=0.0
         ),
         oscillate=OscillateStage(amplitude=amplitude, frequency=frequency, cycles=1, sample_interval=sample_interval),
         gravity=0.0,
         gravity_in_drive=False,
+        stage_numerics=uniform_stage_numerics(time_step),
         numerics=Numerics(
             time_step_safety=0.3,
             time_step=time_step,
             force_time_step=False,
-            local_damping=0.0,
             neighbour_skin=0.5,
             threads=1,
             max_overlap_ratio=0.05,
@@ -136,7 +136,7 @@ def test_free_sphere_bouncing_on_a_plate_agrees_with_numba(yade_backend):
         pressurise=PressuriseStage(0.0, 0.0, duration, 1e-30, duration),
         gravity=9.81,
         gravity_in_drive=True,
-        numerics=dataclasses.replace(protocol.numerics, local_damping=0.2),
+        stage_numerics=uniform_stage_numerics(dt, local_damping=0.2),
     )
     simulation = Simulation(scene, time_step=dt, local_damping=0.2, skin=0.5 * RADIUS, threads=1)
     simulation.controls.gravity_z = -9.81
@@ -226,6 +226,12 @@ def granule_rolling_round_the_fill_tube():
     load v^2/r ~ 26 g presses it on the tube, it slides while it spins up, bounces along the tube and falls
     under gravity, so the normal force, the incremental shear carried round with the turning normal, the
     ratcheting factor, the Coulomb cap and the torque all act. The fill lasts 20 ms; no other granule is there.
+
+    The granule's mass is scaled 100 x (the foil's: auto), the weight physical, so it sinks at g / 100: on this
+    path rounding stays rounding (Numba against itself with the launch speed changed by 1e-14: 7e-8 of the
+    kinetic energy at most, no contact sample differs), so the backends can be held to the same contact at
+    every sample. At physical granule mass (the default's S_g = 1 here, step 3.1e-7 s) the same 1e-14 grows to
+    4e-4 in 5 ms and flips 174 of the 803 contact samples: the exact comparison would measure rounding.
     """
     spec = StudySpec(
         geometry=dict(envelope_radius=0.004, envelope_height=0.008, foil_sphere_radius=0.0005, foil_thickness=0.001),
@@ -233,6 +239,7 @@ def granule_rolling_round_the_fill_tube():
         stages=dict(fill=dict(max_time=0.02, quiet_time=0.005)),
         loading=dict(underpressure=0.0, ramp_time=0.0, hold_time=0.0, hold_max_time=1e-5),
         excitation=dict(cycles=1, frequency=2000.0, amplitude=1e-7),
+        numerics=dict(mass_scaling=dict(granules=100, foil="auto")),
     )
     scene = build_scene(spec)
     granule = scene.n_particles - 1
@@ -247,8 +254,8 @@ def granule_rolling_round_the_fill_tube():
 
 @pytest.mark.yade
 def test_fill_tube_contact_agrees_with_numba_and_partial_results_are_checkpointed(yade_backend):
-    """The fill tube's law (Python-side in Yade) against the Numba cylinder kernel: measured 1e-7 relative in the
-    kinetic energy and friction dissipation; the gravity work differs by Yade's own estimate of it (2e-4)."""
+    """The fill tube's law (Python-side in Yade) against the Numba cylinder kernel: the contact at every sample,
+    and the ledger terms to 1 % (measured below)."""
     scene, protocol = granule_rolling_round_the_fill_tube()
     numba = get_backend("numba").run(scene, protocol)
     partial_results = []

@@ -71,15 +71,20 @@ UNDERPRESSURES = (0.0, 0.06e6)
 #: One engine thread for both backends (the test machine has two cores and may run two workers).
 ONE_THREAD = ("numerics.threads=1",)
 
-#: The quick study shrunk to about 1e7 particle-steps (Yade: about a minute a run): a shorter, narrower
-#: envelope (290 foil spheres), 50 granules, 1000 x mass scaling (a 3 x longer step), a 40 Hz drive of 2 % of
-#: the height for 4 cycles, a fill cut at 40 ms, a 5 ms ramp and hold. The drive's inertial force stays below
-#: 0.2 N (50 granules of 4.4 g at A (2 pi f)^2 = 13 m/s^2), small against the 45 N of the loop.
+#: The quick study shrunk to about 5e7 particle-steps: a shorter, narrower envelope (290 foil spheres), 50
+#: granules, 1000 x mass scaling in pressurise and drive (a 3 x longer step), a 40 Hz drive of 2 % of the height
+#: for 4 cycles, a fill cut at 40 ms, a 5 ms ramp and hold. The fill pours at physical granule masses (foil
+#: auto): the weight is the physical one in every stage, so at S_g = 1000 the granules would fall at g / 1000
+#: and not pour at all in 40 ms (measured: 38 of 50 granules kept where they were seeded, the p = 0 loop's peak
+#: force 55-58 N from a packing never settled); the steps a pour takes do not depend on S_g anyway (the fall
+#: time and the step both scale with sqrt(S_g)), about 1.3e5 here. The drive's inertial force stays below 0.2 N
+#: (50 granules of 4.4 g at A (2 pi f)^2 = 13 m/s^2), small against the 45 N of the loop.
 REDUCED_SCENE = (
     "geometry.envelope_radius=0.005",
     "geometry.envelope_height=0.01",
     "granules.count=50",
     "numerics.mass_scaling=1000",
+    "numerics.fill_mass_scaling={granules: 1, foil: auto}",
     "excitation.amplitude=0.0002",
     "excitation.frequency=40",
     "excitation.cycles=4",

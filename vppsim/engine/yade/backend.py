@@ -20,10 +20,15 @@ Filling a foil envelope is reproduced: the scene's fill tube (a granules-only cy
 continuing the envelope upward, removed after filling) gets the Numba engine's contact law, applied to the
 granules from Python every step (see :func:`fill_tube_record`).
 
+The numerics follow the Numba backend's: the engine starts with the first integrating stage's
+(:func:`~vppsim.engine.backend.first_numerics`) and the driver gives each stage its own (masses = physical x
+the class's factor, local damping, time step: ``YadePort.set_numerics``); the weight is the physical mass x g in
+every stage (a permanent force on each free sphere, not Newton's gravity, which would act on the scaled mass).
+
 Energy terms come from Yade's ``O.energy`` where Yade books them and are accumulated by the script otherwise;
-see :class:`Recorder` in the script for the mapping. The damping dissipation is Yade's own estimate
-(dt λ Σ|F_i||v_i| per component), which differs from the Numba engine's exact work of the damping force by
-O(dt); the residual of the ledger shows that difference.
+see :class:`YadePort` in the script for the mapping. The damping dissipation is Yade's own estimate
+(dt λ Σ|F_i||v_i| per component, the weight included in F), which differs from the Numba engine's exact work of
+the damping force by O(dt); the residual of the ledger shows that difference.
 """
 
 from __future__ import annotations
@@ -47,7 +52,9 @@ from typing import Any
 import numpy as np
 
 from vppsim.sources import engine_version
-from vppsim.engine.backend import Capabilities, CheckpointSink, StageProgress, UnsupportedEffect, choose_time_step
+from vppsim.engine.backend import (
+    Capabilities, CheckpointSink, StageProgress, UnsupportedEffect, check_time_steps, first_numerics,
+)
 from vppsim.engine import driver
 from vppsim.engine.result import RunResult
 from vppsim.scene.protocol import Protocol
@@ -333,10 +340,15 @@ class YadeBackend:
         script's own state go there), from whose newest checkpoint the run resumes.
         """
         self.capabilities().check(self.name, scene.effects)
-        time_step, limit = choose_time_step(scene, protocol)
+        steps = check_time_steps(scene, protocol)
+        # the run's time_step attributes are the drive's, as the Numba backend's; the engine starts with the
+        # first integrating stage's numerics (physical masses, no damping and this step when the protocol sets none)
+        time_step, limit = steps.get("oscillate", steps.get("all"))
+        start_numerics = first_numerics(protocol)
         threads = self.resolve_threads(protocol)
-        config = {"mode": "run", "time_step": time_step, "protocol": dataclasses.asdict(protocol),
-                  "numerics": dataclasses.asdict(protocol.numerics),
+        config = {"mode": "run", "time_step": time_step if start_numerics is None else start_numerics.time_step,
+                  "first_numerics": None if start_numerics is None else dataclasses.asdict(start_numerics),
+                  "protocol": dataclasses.asdict(protocol), "numerics": dataclasses.asdict(protocol.numerics),
                   "restart_directory": None if restart is None else str(Path(restart).resolve())}
         start = wallclock.perf_counter()
         with self._workdir() as workdir:
@@ -375,7 +387,7 @@ class YadeBackend:
             attrs["resumed_from"] = f"{resumed['checkpoint']} ({resumed['stage']}, t = {resumed['time']:.6g} s)"
         return RunResult.from_driver(
             histories, summary["stages"], attrs, stage_names=tuple(summary["stage_names"]),
-            completed=bool(summary["completed"]), failure=summary["failure"],
+            warnings=summary.get("warnings", []), completed=bool(summary["completed"]), failure=summary["failure"],
         )
 
     @contextlib.contextmanager

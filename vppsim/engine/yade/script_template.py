@@ -15,7 +15,12 @@ and restart files are the driver's; this file is the engine side only (:class:`Y
 
 The physics reproduces vppsim's Numba engine on Yade's own engines:
 
-* granules and foil spheres: ``FrictMat`` spheres with the Scene's masses and inertias set explicitly;
+* granules and foil spheres: ``FrictMat`` spheres with masses and inertias set explicitly: the Scene's
+  (physical) masses × the stage's factor of the sphere's class (``YadePort.set_numerics``, at the start of every
+  stage, with Newton's damping λ and O.dt of the stage);
+* the weight: the physical mass × g in every stage, whatever the mass scaling, as a permanent force on each
+  free sphere (Newton's own gravity, which would act on the scaled masses, stays 0); its work is
+  Σ m_phys g Δz;
   contacts by ``Ig2_Sphere_Sphere_ScGeom6D`` + ``Ip2_FrictMat_FrictMat_FrictPhys`` +
   ``Law2_ScGeom_FrictPhys_CundallStrack`` (Yade's linear Cundall-Strack law);
 * foil links: a ``CohFrictPhys`` put on each linked pair (``Law2_ScGeom6D_CohFrictPhys_CohesionMoment``) with
@@ -33,12 +38,14 @@ The physics reproduces vppsim's Numba engine on Yade's own engines:
   relative velocity, and the Coulomb cap at the smaller friction of granule and tube;
 * pressure (Eqs 3-5): F_j = -p A_j on the centre spheres, recomputed every step from current positions, p on
   the driver's ramp (``driver.ramp_pressure``);
-* drive: driven spheres and the top plate get the velocity that lands them on A sin(ω t) exactly each step.
+* drive: driven spheres and the top plate get the velocity that lands them on the drive's path
+  (``driver.drive_position``: A r(t) sin(ω t), the amplitude ramped in) exactly each step, t from the
+  simulated time (the step changes between stages, so not from the iteration count).
 
 Engine order of one step (the Numba engine's order, so both see the same state):
 ForceResetter, collider, ``before_interactions`` (positions, plate velocity, Eq 6 stiffness switch),
 InteractionLoop, ``after_interactions`` (pressure, membrane, fill tube, drive reaction and works), the driven
-spheres' velocity, NewtonIntegrator (leapfrog with Cundall local damping, gravity damped as well).
+spheres' velocity, NewtonIntegrator (leapfrog with Cundall local damping of the whole force, weight included).
 
 Partial results: when the driver asks for one (stage ends, and every ``driver.PARTIAL_INTERVAL`` s of wall
 time), the script writes the histories so far and their summary as one file (``partial_outputs.npz``, by an
@@ -137,7 +144,8 @@ class YadeScene:
         self.effects = config["effects"]
         self.positions0 = arrays["positions"]
         self.radius = arrays["radii"].astype(float)
-        self.mass = arrays["masses"].astype(float)
+        self.physical_mass = arrays["masses"].astype(float)  # kg; the weight is always this x g
+        self.mass = self.physical_mass.copy()  # kg, what Newton integrates with: physical x the stage's factor
         self.kind = arrays["kind"].astype(int)
         self.motion = arrays["motion"].astype(int)
         self.material = arrays["material"].astype(int)
@@ -321,13 +329,19 @@ class StepHooks:
         self.pressure_start = 0.0
         self.drive_amplitude = 0.0
         self.drive_omega = 0.0
-        self.drive_origin_iter = None
+        self.drive_ramp_time = 0.0
+        self.drive_time_origin = None  # s; None while the drive is off
         self.drive_velocity = 0.0
+        # the time [s] and iteration at the start of the current advance: a step's time is advance_time +
+        # (O.iter - advance_iter) dt, as the Numba loop's t = controls.time + step dt (dt changes between stages)
+        self.advance_time = 0.0
+        self.advance_iter = 0
         self.membrane_height = None
         self.membrane_stiffness = None
         self.membrane_elastic = 0.0
         self.membrane_contacts = 0
         self.membrane_max_overlap = 0.0
+        self.membrane_force_sizes = np.zeros(0)  # |F| of each membrane contact of the last step [N]
         # the fill tube (None when off) and its contact state per particle row
         self.tube = None
         self.tube_shear = np.zeros((scene.n_particles, 3))  # incremental shear force on the tube side [N]
@@ -335,6 +349,7 @@ class StepHooks:
         self.tube_elastic = 0.0
         self.tube_contacts = 0
         self.tube_max_overlap = 0.0
+        self.tube_force_sizes = np.zeros(0)  # |F| of each tube contact of the last step [N]
         self.tube_dissipation = 0.0  # cumulative friction dissipation at the tube [J]
         # cumulative works (J)
         self.pressure_work = 0.0
@@ -390,17 +405,25 @@ class StepHooks:
         self.tube_elastic = 0.0
         self.tube_contacts = 0
         self.tube_max_overlap = 0.0
+        self.tube_force_sizes = np.zeros(0)
 
     def stop_membrane(self):
         self.membrane_height = None
         self.membrane_elastic = 0.0
         self.membrane_contacts = 0
         self.membrane_max_overlap = 0.0
+        self.membrane_force_sizes = np.zeros(0)
 
-    def start_drive(self, amplitude, omega, origin_iter):
+    def start_drive(self, amplitude, omega, time_origin, ramp_time):
+        """The drive x = driver.drive_position(t - time_origin, amplitude, omega, ramp_time) from now on."""
         self.drive_amplitude = amplitude
         self.drive_omega = omega
-        self.drive_origin_iter = origin_iter
+        self.drive_time_origin = time_origin
+        self.drive_ramp_time = ramp_time
+
+    def step_time(self):
+        """Simulated time at the start of the step about to run [s]."""
+        return self.advance_time + (O.iter - self.advance_iter) * self.dt
 
     def current_pressure(self):
         """Pressure of the current step [Pa]: the driver's ramp from the start of the current advance."""
@@ -414,13 +437,15 @@ class StepHooks:
     def before_interactions(self):
         """Read positions, set the plate's velocity for this step, switch compressed links to α k_n (Eq 6)."""
         self._positions = self.scene.positions() if self.needs_positions() else None
-        if self.drive_origin_iter is not None:
-            phase = (O.iter - self.drive_origin_iter) * self.dt
-            omega = self.drive_omega
-            # the exact increment of A sin(ω t) over this step, so the path is followed without drift
+        if self.drive_time_origin is not None:
+            # the phase from the time, not the iteration count: the step changes between stages
+            phase = self.step_time() - self.drive_time_origin
+            amplitude, omega, ramp, dt = self.drive_amplitude, self.drive_omega, self.drive_ramp_time, self.dt
+            # the exact increment of the drive's path over this step, so it is followed without drift
             self.drive_velocity = (
-                self.drive_amplitude * (math.sin(omega * (phase + self.dt)) - math.sin(omega * phase)) / self.dt
-            )
+                driver.drive_position(phase + dt, amplitude, omega, ramp)
+                - driver.drive_position(phase, amplitude, omega, ramp)
+            ) / dt
         else:
             self.drive_velocity = 0.0
         plate.velocity = self.drive_velocity
@@ -448,7 +473,7 @@ class StepHooks:
             self._apply_membrane(positions)
         if self.tube is not None:
             self._apply_tube(positions)
-        if self.drive_origin_iter is not None:
+        if self.drive_time_origin is not None:
             self.drive_work += drive_reaction() * self.drive_velocity * self.dt
 
     def _apply_pressure(self, positions):
@@ -476,6 +501,7 @@ class StepHooks:
         stiffness = self.membrane_stiffness[granules]
         self.membrane_elastic = float(np.sum(0.5 * stiffness[touching] * overlap[touching] ** 2))
         self.membrane_contacts = int(touching.shape[0])
+        self.membrane_force_sizes = stiffness[touching] * overlap[touching]
         self.membrane_max_overlap = float(
             np.max(overlap[touching] / scene.radius[granules[touching]], initial=0.0)
         )
@@ -500,6 +526,7 @@ class StepHooks:
         if ids.shape[0] == 0:
             self.tube_elastic = 0.0
             self.tube_max_overlap = 0.0
+            self.tube_force_sizes = np.zeros(0)
             return
         u_n = overlap[touching]
         r_xy = radial[touching]
@@ -530,6 +557,7 @@ class StepHooks:
         self.tube_elastic = float(np.sum(energy))
         self.tube_max_overlap = float(np.max(u_n / radius))
         force = -(normal_force[:, None] * normal + shear)  # on the granule
+        self.tube_force_sizes = np.linalg.norm(force, axis=1)
         torque = (radius - 0.5 * u_n)[:, None] * np.cross(normal, force)
         for row, particle in enumerate(ids):
             O.forces.addF(int(particle), Vector3(*(float(c) for c in force[row])))
@@ -569,16 +597,25 @@ class YadePort:
     (translation + rotation, half-step velocities, like the Numba engine); elastic_energy <- O.energy
     'elastPotential' (contacts and walls) + the bond law's normal, shear (and bending) energies + the
     membrane's springs + the fill tube's contacts; friction_dissipation <- 'plastDissip' + the fill tube's
-    slip; damping_dissipation <- 'nonviscDamp' (Yade's estimate dt λ Σ|F||v| per component); gravity_work <-
-    -'gravWork'; pressure_work and drive_work are accumulated by the step hooks (Yade does not see these loads
-    as work).
+    slip; damping_dissipation <- 'nonviscDamp' (Yade's estimate dt λ Σ|F||v| per component, the weight
+    included in F); gravity_work <- computed here, Σ m_phys g Δz over the free spheres (the weight is not Yade's
+    gravity, see :meth:`_apply_weight`); pressure_work and drive_work are accumulated by the step hooks (Yade
+    does not see these loads as work); link_elastic_energy <- the bond law's energies (part of elastic_energy).
+
+    Numerics per stage (:meth:`set_numerics`): masses and inertias = physical × the class's factor, Newton's
+    damping λ, O.dt. The weight is the physical mass × g whatever the factors: NewtonIntegrator.gravity would
+    put g on every (scaled) mass, so Newton's gravity stays 0 and every free sphere carries its weight
+    m_phys g as a permanent force (``O.forces.setPermF``), which Newton adds to the interaction forces before
+    it damps them: the Numba engine's a = F/m + g m_phys/m, damped as a whole.
     """
 
     def __init__(self, scene, hooks):
         self.scene = scene
         self.hooks = hooks
         self.scene_effects = config["effects"]
-        self.time_step = config["time_step"]
+        self._time = 0.0  # s, summed per advance as the Numba engine does (the step changes between stages)
+        self._time_step = float(config["time_step"])
+        self._damping = 0.0
         self._loads = driver.Loads(gravity_z=float(config["gravity"][2]))
         self.effects = {"gravity": self.scene_effects["gravity"], "fill_membrane": False, "fill_tube": False,
                         "pressure": self.scene_effects["pressure"], "drive": False}
@@ -586,6 +623,12 @@ class YadePort:
         self.particle_steps = 0
         self._bond_energy = (-1, 0.0)  # (O.iter, J) of the last bond energy the law summed
         self._law_has_run = True  # False from O.load to the next step
+        self._unbalanced_at = (-1, 0.0)  # (O.iter, value) saved with a checkpoint (Yade's forces are not)
+        # the weight: g [m/s^2] of the permanent forces now on the free spheres, the gravity work booked at the
+        # last change [J] and the heights [m] it is counted from since
+        self._weight_g = 0.0
+        self._gravity_booked = 0.0
+        self._gravity_z0 = np.array(self.scene.positions0[:, 2], dtype=float)
         self.energy_offset = 0.0
         self.energy_offset = -self.stored_energy()
         self._contacts_at = None
@@ -594,7 +637,11 @@ class YadePort:
     # -- time and loads --------------------------------------------------------------------------------
     @property
     def time(self):
-        return O.iter * self.time_step
+        return self._time
+
+    @property
+    def time_step(self):
+        return self._time_step
 
     @property
     def steps(self):
@@ -608,10 +655,12 @@ class YadePort:
         hooks = self.hooks
         loads = self._loads
         hooks.pressure_start, hooks.pressure_origin_iter = loads.pressure, O.iter
+        hooks.advance_time, hooks.advance_iter = self._time, O.iter
         # O.step() runs synchronously; O.run(n, True) polls for completion every ~40 ms, too slow for short chunks
         for _ in range(int(steps)):
             O.step()
         self._law_has_run = True
+        self._time += int(steps) * self._time_step
         self.particle_steps += int(steps) * self.particle_count()
         loads.pressure = driver.ramp_pressure(loads.pressure, loads.pressure_rate, loads.pressure_target, steps,
                                               self.time_step)
@@ -643,10 +692,65 @@ class YadePort:
         self.effects.update(flags)
         self._apply()
 
+    def set_numerics(self, granule_mass_scaling, foil_mass_scaling, local_damping, time_step):
+        """The stage's masses and inertias (physical × the class's factor; velocities kept, the kinetic-energy
+        change booked in the offset so the residual stays continuous), Newton's damping and O.dt. The weight
+        (the permanent forces) stays the physical one."""
+        before = self.ledger()["energy_residual"]
+        scene = self.scene
+        factors = np.where(scene.kind == GRANULE, float(granule_mass_scaling), float(foil_mass_scaling))
+        scene.mass = scene.physical_mass * factors
+        for i in np.flatnonzero(scene.alive):
+            state = scene.states[i]
+            mass = float(scene.mass[i])
+            inertia = 0.4 * mass * float(scene.radius[i]) ** 2
+            state.mass = mass
+            state.inertia = Vector3(inertia, inertia, inertia)
+        self._damping = float(local_damping) if self.scene_effects["local_damping"] else 0.0
+        self._time_step = float(time_step)
+        self._apply_numerics()
+        self.energy_offset += self.ledger()["energy_residual"] - before
+
+    def _apply_numerics(self):
+        newton.damping = self._damping
+        O.dt = self._time_step
+        self.hooks.dt = self._time_step
+
+    # -- the weight ------------------------------------------------------------------------------------
+    def gravity_work(self):
+        """Work of the weight since t = 0 [J]: what was booked at the last change of g, and m_phys g Δz of the
+        free spheres present since (exact: the sum of the steps' m_phys g v_z dt, as the Numba engine books it)."""
+        if self._weight_g == 0.0:
+            return self._gravity_booked
+        ids = self.scene.free_ids
+        z = self.scene.positions()[ids, 2]
+        return self._gravity_booked + self._weight_g * float(np.dot(self.scene.physical_mass[ids],
+                                                                     z - self._gravity_z0[ids]))
+
+    def _book_gravity(self):
+        """Book the weight's work so far and count the rest from the heights now."""
+        self._gravity_booked = self.gravity_work()
+        z = self.scene.positions()[:, 2]
+        alive = self.scene.alive
+        self._gravity_z0[alive] = z[alive]
+
+    def _apply_weight(self, force=False):
+        """The permanent force m_phys g_z on every free sphere present, g_z of the loads while gravity is on
+        (0 off); ``force``: set them even when g did not change (after O.load, which does not keep them)."""
+        g = float(self._loads.gravity_z) if self.effects["gravity"] else 0.0
+        if g == self._weight_g and not force:
+            return
+        if g != self._weight_g:
+            self._book_gravity()
+            self._weight_g = g
+        mass = self.scene.physical_mass
+        for i in self.scene.free_ids:
+            O.forces.setPermF(int(i), Vector3(0.0, 0.0, float(mass[i]) * g))
+
     def _apply(self):
-        """Bring Yade's gravity and the step hooks in line with the current effects and loads."""
+        """Bring the weight and the step hooks in line with the current effects and loads."""
         hooks, loads, effects = self.hooks, self._loads, self.effects
-        newton.gravity = (0.0, 0.0, loads.gravity_z if effects["gravity"] else 0.0)
+        self._apply_weight()
         if effects["fill_membrane"] and hooks.membrane_height != loads.membrane_height:
             hooks.start_membrane(loads.membrane_height)
         if effects["fill_tube"] and hooks.tube is None:
@@ -657,10 +761,10 @@ class YadePort:
             hooks.restart_pressure_work()
         hooks.pressure_on = pressure_on
         if effects["drive"]:
-            hooks.start_drive(loads.drive_amplitude, loads.drive_omega,
-                              int(round(loads.drive_time_origin / self.time_step)))
+            hooks.start_drive(loads.drive_amplitude, loads.drive_omega, loads.drive_time_origin,
+                              loads.drive_ramp_time)
         else:
-            hooks.drive_origin_iter = None
+            hooks.drive_time_origin = None
 
     def set_top_plate(self, on):
         if on and not self.plate_on:
@@ -670,6 +774,10 @@ class YadePort:
     def end_fill(self):
         before = self.ledger()["energy_residual"]
         outside = (self.scene.kind == GRANULE) & ~self.scene.entered
+        # the weight's work of the granules that go stays booked; they lose their permanent forces
+        self._book_gravity()
+        for i in np.flatnonzero(outside & self.scene.alive):
+            O.forces.setPermF(int(i), Vector3(0.0, 0.0, 0.0))
         removed = self.scene.remove_granules(outside)
         self.hooks.stop_membrane()
         self.hooks.stop_tube()
@@ -719,13 +827,14 @@ class YadePort:
         elastic = self.elastic_energy()
         friction = energy_term("plastDissip") + self.hooks.tube_dissipation
         damping = energy_term("nonviscDamp")
-        gravity = -energy_term("gravWork")
+        gravity = self.gravity_work()
         pressure = self.hooks.pressure_work
         drive = self.hooks.drive_work
         residual = gravity + pressure + drive - (kinetic + elastic + self.energy_offset) - friction - damping
         return {
             "kinetic_energy": kinetic,
             "elastic_energy": elastic,
+            "link_elastic_energy": self.bond_energy(),
             "friction_dissipation": friction,
             "damping_dissipation": damping,
             "gravity_work": gravity,
@@ -767,6 +876,36 @@ class YadePort:
         self._contacts_at = (O.iter, found)
         return found
 
+    def unbalanced_force(self):
+        """Mean |resultant force| on the free spheres (interactions, pressure, membrane, tube and the weight, as
+        Newton sums them) over the mean |force| of the interactions: touching contacts and wall contacts, every
+        foil link, the membrane's and the tube's contacts; as of the last step (the Numba engine's
+        ``unbalanced_force``; Yade's own unbalancedForce leaves Newton's gravity out). 0 with neither, inf with
+        a resultant and no interaction."""
+        if self._unbalanced_at[0] == O.iter and not self._law_has_run:
+            return self._unbalanced_at[1]  # just after O.load: Yade's forces of this step are not restored
+        ids = self.scene.free_ids
+        resultant = 0.0
+        if ids.shape[0]:
+            sizes = np.empty(ids.shape[0])
+            for row, i in enumerate(ids):
+                sizes[row] = O.forces.f(int(i), sync=True).norm()
+            resultant = float(sizes.mean())
+        magnitudes = []
+        for interaction in O.interactions:
+            if not interaction.isReal:
+                continue
+            phys = interaction.phys
+            if not isinstance(phys, CohFrictPhys) and interaction.geom.penetrationDepth <= 0.0:
+                continue
+            magnitudes.append((phys.normalForce + phys.shearForce).norm())
+        hooks = self.hooks
+        magnitudes = np.concatenate([np.asarray(magnitudes, dtype=float), hooks.membrane_force_sizes,
+                                     hooks.tube_force_sizes])
+        if magnitudes.size == 0 or not magnitudes.any():
+            return 0.0 if resultant == 0.0 else math.inf
+        return resultant / float(magnitudes.mean())
+
     def top_plate_z(self):
         if plate.ids:
             return float(O.bodies[plate.ids[0]].state.pos[2])
@@ -792,13 +931,15 @@ class YadePort:
         return None  # particle snapshots are the Numba backend's
 
     # -- restart ---------------------------------------------------------------------------------------
-    _PORT_STATE = ("energy_offset", "particle_steps", "plate_on", "effects", "_bond_energy")
-    _SCENE_STATE = ("alive", "entered", "wall_ids")
+    _PORT_STATE = ("energy_offset", "particle_steps", "plate_on", "effects", "_bond_energy", "_time",
+                   "_time_step", "_damping", "_weight_g", "_gravity_booked", "_gravity_z0", "_unbalanced_at")
+    _SCENE_STATE = ("alive", "entered", "wall_ids", "mass")
 
     def save(self, directory):
         """Yade's scene by O.save (a binary archive: doubles bit for bit) and the Python side's state (the step
         hooks, this port, the particle bookkeeping) by pickle."""
         O.save(os.path.join(directory, "yade.bin.gz"), quiet=True)
+        self._unbalanced_at = (O.iter, self.unbalanced_force())
         state = {
             "hooks": {name: value for name, value in vars(self.hooks).items() if name not in ("scene", "config")},
             "port": {name: getattr(self, name) for name in self._PORT_STATE},
@@ -825,6 +966,9 @@ class YadePort:
         scene.refresh_ids()
         self._contacts_at = None
         self._law_has_run = False
+        # the stage's numerics, and the weight: Yade's archive does not keep the permanent forces
+        self._apply_numerics()
+        self._apply_weight(force=True)
 
 
 class ProgressLines:
@@ -839,8 +983,10 @@ class ProgressLines:
     def end_stage(self):
         pass
 
-def build_engines(scene, with_hooks):
-    """The engine list of one step (see the module docstring for the order and why)."""
+def build_engines(scene, with_hooks, damping=0.0, gravity=(0.0, 0.0, 0.0)):
+    """The engine list of one step (see the module docstring for the order and why). A run starts undamped
+    and without Newton's gravity (the port sets the stage's damping and applies the weight itself); the
+    benchmark gives both."""
     engines = [
         ForceResetter(),
         InsertionSortCollider(
@@ -865,8 +1011,7 @@ def build_engines(scene, with_hooks):
         engines.append(PyRunner(command="hooks.after_interactions()", iterPeriod=1, initRun=True, label="after"))
     engines += [
         TranslationEngine(ids=[], translationAxis=(0, 0, 1), velocity=0.0, label="particle_drive"),
-        NewtonIntegrator(damping=config["numerics"]["local_damping"] if scene.effects["local_damping"] else 0.0,
-                         gravity=tuple(float(g) for g in config["gravity"]), label="newton"),
+        NewtonIntegrator(damping=damping, gravity=tuple(float(g) for g in gravity), label="newton"),
     ]
     O.engines = engines
 
@@ -914,6 +1059,7 @@ def write_outputs(run, port, path, completed, failure, start_wall):
         "yade_version": version,
         "threads": O.numThreads,
         "resumed_from": run.resumed_from,
+        "warnings": list(run.recorder.warnings),
     }
     temporary = path + ".tmp"
     with open(temporary, "wb") as handle:
@@ -934,6 +1080,8 @@ def run_protocol(workdir, scene):
     add_walls(scene, include_top_plate=config["protocol"]["fill"] is None)
     port = YadePort(scene, hooks)
     port.plate_on = bool(plate.ids)
+    if config["first_numerics"] is not None:
+        port.set_numerics(**config["first_numerics"])
     start_wall = time.perf_counter()
     geometry = driver.SceneGeometry(scene.centres, scene.centre_neighbours, scene.n_foil,
                                     scene.bottom, None if config["cylinder"] is None else config["cylinder"]["radius"])
@@ -952,7 +1100,8 @@ def run_protocol(workdir, scene):
 def run_benchmark(workdir, scene):
     """Mode 'bench': Yade's own step rate on the scene (no Python hooks), timed inside Yade."""
     bench = config["bench"]
-    build_engines(scene, with_hooks=False)
+    damping = config["numerics"]["local_damping"] if scene.effects["local_damping"] else 0.0
+    build_engines(scene, with_hooks=False, damping=damping, gravity=config["gravity"])
     scene.build_links()
     O.dt = config["time_step"]
     O.trackEnergy = True
