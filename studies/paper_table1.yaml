@@ -37,13 +37,14 @@ loading:
   underpressure: 0.06e6        # p [Pa]. CHOICE: 0.06 MPa, mid-range of VPP experiments
   ramp_time: 0.01              # [s]. CHOICE
   hold_time: 0.01              # [s]. CHOICE: minimum hold before the drive
-  hold_kinetic_energy_ratio: 1.0e-4  # CHOICE: equilibrium when E_kin < 1e-4 x E_elastic
-  hold_max_time: 0.05          # [s]. CHOICE
+  hold_unbalanced_force: 1.0e-2  # CHOICE: equilibrium when the unbalanced force (Yade's) is below 1e-2
+  hold_max_time: 0.05          # [s]. CHOICE; a hold that times out is a warning
 
 excitation:
   amplitude: 0.001             # A [m]. CHOICE: 1 mm (2 % of s_h)
   frequency: 20.0              # f [Hz]. CHOICE: already a time scaling of ~1 Hz experiments
   cycles: 15                   # §3: 15 oscillations
+  ramp_cycles: 1.0             # CHOICE: the amplitude ramps in over the first cycle (no velocity jump)
   waveform: sine
   driven_rows: 3               # §3: the top three rings are driven
   fixed_rows: 1                # §3: one bottom ring is fixed
@@ -60,8 +61,17 @@ numerics:
   time_step_safety: 0.3        # CHOICE: dt = 0.3 x critical step
   time_step: null              # derive it from the safety factor
   force_time_step: false
-  local_damping: 0.2           # Yade's Cundall local damping. CHOICE
-  mass_scaling: 100.0          # CHOICE: all densities x 100 (see README "Accuracy and cost")
+  local_damping:               # Yade's Cundall local damping per stage. CHOICE
+    fill: 0.2
+    pressurise: 0.2
+    oscillate: 0.0             # off in the drive: the loop is friction's (README "Accuracy and cost")
+  mass_scaling:                # inertia only; the weight stays physical. CHOICE: auto (vppsim show prints them)
+    granules: auto             # largest S_g with the drive's inertial number <= inertial_number_max
+    foil: auto                 # smallest S_f that lifts the foil's critical step to the granules'
+  fill_mass_scaling:           # the fill's own: the packing does not depend on the drive's scaling. CHOICE
+    granules: 1.0              # physical: with physical weight heavier granules would only fall slower
+    foil: auto
+  inertial_number_max: 1.0e-3  # quasi-static limit of the drive
   time_scaling: 1.0            # no extra protocol speed-up
   neighbour_skin: 0.2
   threads: 0                   # all cores

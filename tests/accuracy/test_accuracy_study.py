@@ -39,7 +39,7 @@ def test_ladders_run_coarse_to_fine_with_the_finest_last():
     rungs = build_ladder("dt", [0.2, 0.8, 0.4, 0.4])
     assert [rung.value for rung in rungs] == [0.8, 0.4, 0.2]
     assert rungs[-1].overrides == {"numerics.time_step_safety": 0.2}
-    assert [rung.value for rung in build_ladder("scaling")] == [1000.0, 300.0, 100.0, 30.0, 10.0]
+    assert [rung.value for rung in build_ladder("scaling")] == [100.0, 30.0, 10.0, 3.0, 1.0]  # finest: physical
     assert [rung.value for rung in build_ladder("scaling", field="numerics.time_scaling")] == [4.0, 2.0, 1.0, 0.5]
 
 
@@ -73,13 +73,13 @@ def test_bad_axes_and_ladders_are_user_errors():
 
 
 def test_inertial_number_of_the_quick_study():
-    """f = 20 Hz, A = 0.4 mm, h = 20 mm: γ̇ = 2π·20·0.0004/0.02 = 2.513 1/s; d = 2 mm, ρ = 1050 × 100,
-    p = 60 kPa: I = 2.513 × 0.002 × √(105000/60000) = 6.65e-3 (6.65e-4 with the physical density)."""
+    """f = 20 Hz, A = 0.4 mm, h = 20 mm: γ̇ = 2π·20·0.0004/0.02 = 2.513 1/s; d = 2 mm, ρ = 1050, p = 60 kPa:
+    I = 2.513 × 0.002 × √(1050/60000) = 6.65e-4 (6.65e-3 with the granules 100 times heavier)."""
     spec = load_spec(QUICK_STUDY)
     assert shear_rate(spec) == pytest.approx(2 * math.pi * 20 * 0.0004 / 0.02)
-    assert inertial_number(spec) == pytest.approx(6.649e-3, rel=1e-3)
-    assert inertial_number(spec, with_mass_scaling=False) == pytest.approx(6.649e-4, rel=1e-3)
-    assert inertial_number(spec_with(spec, {"numerics.time_scaling": 2.0})) == pytest.approx(2 * 6.649e-3, rel=1e-3)
+    assert inertial_number(spec) == pytest.approx(6.649e-4, rel=1e-3)
+    assert inertial_number(spec, 100.0) == pytest.approx(6.649e-3, rel=1e-3)
+    assert inertial_number(spec_with(spec, {"numerics.time_scaling": 2.0})) == pytest.approx(2 * 6.649e-4, rel=1e-3)
 
 
 def test_the_rate_study_uses_the_one_inertial_number():
@@ -91,9 +91,10 @@ def test_the_rate_study_uses_the_one_inertial_number():
     assert vppsim.accuracy.rate.inertial_number is vppsim.analysis.inertia.inertial_number
     spec = load_spec(QUICK_STUDY, ["loading.underpressure=0"])
     assert math.isfinite(inertial_number(spec)) and inertial_number(spec) > 0
-    assert inertial_number(spec, with_mass_scaling=False) == pytest.approx(inertial_number(spec), rel=1e-12)
+    # the weight is physical whatever the mass scaling: I grows with √S_g through the inertia alone
+    assert inertial_number(spec, 4.0) == pytest.approx(2 * inertial_number(spec), rel=1e-12)
     floating = spec_with(spec, {"stages.fill.gravity_in_drive": False})
-    assert inertial_number(floating) == inertial_number(floating, with_mass_scaling=False) == math.inf
+    assert inertial_number(floating) == inertial_number(floating, 100.0) == math.inf
 
 
 def test_a_rung_is_measured_from_the_metrics_its_run_nc_stores(synthetic, tmp_path):

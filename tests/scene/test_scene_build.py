@@ -21,8 +21,11 @@ def test_table1_scene_layout(table1_spec):
     np.testing.assert_array_equal(scene.material[:9163], 0)
     np.testing.assert_array_equal(scene.material[9163:], 1)
     granule_volume = 4 / 3 * np.pi * scene.radii[9163:] ** 3
-    np.testing.assert_allclose(scene.masses[9163:], granule_volume * 1050 * 100)
-    np.testing.assert_allclose(scene.masses[:9163], 4 / 3 * np.pi * 0.00025**3 * scene.materials.density[0])
+    np.testing.assert_allclose(scene.masses[9163:], granule_volume * 1050)  # physical: the engine scales
+    np.testing.assert_allclose(scene.masses[:9163], 4 / 3 * np.pi * 0.00025**3 * 920)
+    scaled = scene.scaled(100.0, 7.0)
+    np.testing.assert_allclose(scaled.masses[9163:], granule_volume * 1050 * 100)
+    np.testing.assert_allclose(scaled.masses[:9163], 4 / 3 * np.pi * 0.00025**3 * 920 * 7)
 
     site_j = scene.lattice.site_j
     np.testing.assert_array_equal(scene.motion[:9163][site_j == 2], Motion.FIXED)

@@ -183,9 +183,8 @@ def test_foil_modulus_mass_and_link_law():
     assert foil_sphere_modulus(foil, thick) == pytest.approx(400e6)
 
     r = geometry.foil_sphere_radius
-    assert foil_sphere_mass(foil, geometry, 1.0) == pytest.approx(4 / 3 * math.pi * r**3 * 920)
-    assert foil_sphere_mass(foil, geometry, 100.0) == pytest.approx(100 * 4 / 3 * math.pi * r**3 * 920)
-    areal = foil_sphere_mass(FoilSpec(mass_rule="areal"), geometry, 1.0)
+    assert foil_sphere_mass(foil, geometry) == pytest.approx(4 / 3 * math.pi * r**3 * 920)
+    areal = foil_sphere_mass(FoilSpec(mass_rule="areal"), geometry)
     # the spheres together carry the areal mass of the lateral surface (within the lattice's edge effects)
     dimensions = lattice_dimensions(geometry)
     lateral_mass = 920 * geometry.foil_thickness * 2 * math.pi * dimensions.s_rm * (100 - 2) * 2 * r

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from vppsim.scene.build import build_scene
-from vppsim.scene.timestep import critical_time_step, stable_time_step_limit, yade_linear_stiffness
+from vppsim.scene.timestep import critical_time_step, particle_time_steps, stable_time_step_limit, yade_linear_stiffness
 from vppsim.spec.study import NumericsSpec
 
 R_KF, R_KG = 0.00025, 0.001
@@ -15,7 +16,7 @@ E_KF, E_K = 200e6, 1e9
 
 
 def test_table1_estimates_by_hand(table1_spec):
-    scene = build_scene(table1_spec)
+    scene = build_scene(table1_spec).scaled(100.0, 100.0)
     steps = critical_time_step(scene, table1_spec.numerics)
     foil_p_wave = R_KF * math.sqrt(920 * 100 / E_KF)
     granule_p_wave = R_KG * math.sqrt(1050 * 100 / E_K)
@@ -35,8 +36,14 @@ def test_explicit_time_step_and_mass_scaling(make_quick_spec):
     scene = build_scene(make_quick_spec())
     explicit = critical_time_step(scene, NumericsSpec(time_step=1e-7))
     assert explicit["time_step"] == 1e-7
-    heavier = critical_time_step(build_scene(make_quick_spec(numerics={"mass_scaling": 400.0})))
+    heavier = critical_time_step(scene.scaled(4.0, 4.0))
     assert heavier["critical"] == pytest.approx(2 * critical_time_step(scene)["critical"], rel=1e-12)
+    # per class: each particle's estimate scales with the square root of its own factor
+    granule = scene.kind == 0
+    by_particle = particle_time_steps(scene)["critical"]
+    scaled = particle_time_steps(scene.scaled(4.0, 9.0))["critical"]
+    np.testing.assert_allclose(scaled[granule], 2 * by_particle[granule], rtol=1e-12)
+    np.testing.assert_allclose(scaled[~granule], 3 * by_particle[~granule], rtol=1e-12)
 
 
 def test_areal_mass_rule_changes_the_limit(make_quick_spec):

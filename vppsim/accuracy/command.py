@@ -53,8 +53,9 @@ def accuracy(
     ] = None,
     field: Annotated[
         str | None,
-        typer.Option("--field", help="Field the scaling axis varies: numerics.mass_scaling (default), "
-                     "numerics.time_scaling or excitation.frequency.", show_default=False),
+        typer.Option("--field", help="Field the scaling axis varies: numerics.mass_scaling (default; both "
+                     "classes), numerics.mass_scaling.granules, numerics.mass_scaling.foil, numerics.time_scaling "
+                     "or excitation.frequency.", show_default=False),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the table as JSON.")] = False,
     out: Annotated[Path, typer.Option("--out", help="Results root; runs go to OUT/<study>/<run-id>/.")] = Path(

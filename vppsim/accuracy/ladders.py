@@ -3,8 +3,10 @@
 An *axis* is one way of buying speed with accuracy (ARCHITECTURE §3 "Time and mass scaling"):
 
 * ``dt``          numerics.time_step_safety — the time step as a fraction of the critical step;
-* ``scaling``     numerics.mass_scaling (default) or numerics.time_scaling / excitation.frequency — heavier
-                  particles raise the critical step by √(mass scaling), a faster drive shortens the run;
+* ``scaling``     numerics.mass_scaling (default; both classes), numerics.mass_scaling.granules or .foil (one
+                  class), or numerics.time_scaling / excitation.frequency — heavier particles raise the critical
+                  step by √(mass scaling), a faster drive shortens the run; the finest mass-scaling rung is 1, the
+                  physical masses;
 * ``resolution``  geometry.foil_sphere_radius r_kf, with foil_thickness = 2 r_kf so Eq 1 holds; the lattice
                   (n_kfc, n_kfh, s_rm) is re-derived by Eqs 7–10 when the scene is built. With t_f = 2 r_kf,
                   Eq 2 gives E_kf = E_f and a link stiffness E_f t_f: the foil gets thinner with r_kf, as in the
@@ -28,7 +30,8 @@ AXES: tuple[str, ...] = ("dt", "scaling", "resolution")
 #: The field each axis varies by default, and the other fields it may vary instead.
 AXIS_FIELDS: dict[str, tuple[str, ...]] = {
     "dt": ("numerics.time_step_safety",),
-    "scaling": ("numerics.mass_scaling", "numerics.time_scaling", "excitation.frequency"),
+    "scaling": ("numerics.mass_scaling", "numerics.mass_scaling.granules", "numerics.mass_scaling.foil",
+                "numerics.time_scaling", "excitation.frequency"),
     "resolution": ("geometry.foil_sphere_radius",),
 }
 
@@ -38,7 +41,9 @@ AXIS_FIELDS: dict[str, tuple[str, ...]] = {
 DEFAULT_LADDERS: dict[str, dict[str, tuple[float, ...]]] = {
     "dt": {"numerics.time_step_safety": (0.8, 0.5, 0.3, 0.2, 0.1)},
     "scaling": {
-        "numerics.mass_scaling": (1000.0, 300.0, 100.0, 30.0, 10.0),
+        "numerics.mass_scaling": (100.0, 30.0, 10.0, 3.0, 1.0),
+        "numerics.mass_scaling.granules": (100.0, 30.0, 10.0, 3.0, 1.0),
+        "numerics.mass_scaling.foil": (100.0, 30.0, 10.0, 3.0, 1.0),
         # Faster drives are cheaper: finest = slowest (these are factors on the study's frequency).
         "numerics.time_scaling": (4.0, 2.0, 1.0, 0.5),
         "excitation.frequency": (80.0, 40.0, 20.0, 10.0),

@@ -3,8 +3,9 @@
 Friction loops are nearly rate-independent in experiments; a DEM drive that is too fast (or particles
 made too heavy by mass scaling) adds inertia. The inertial number I = γ̇ d √(ρ / p) measures how far from
 quasi-static a shear is (GDR MiDi 2004); it is :func:`vppsim.analysis.inertia.inertial_number` (γ̇ = 2π f A / h
-with the time scaling applied, ρ with or without the mass scaling, p the underpressure or, without one, the
-gravity pressure; +inf when nothing confines the granules). I < 1e-3 is the quasi-static regime; I ≳ 1e-2 is
+with the time scaling applied, ρ with the granules' mass scaling of the drive or without it, p the underpressure
+or, without one, the gravity pressure; +inf when nothing confines the granules). With the default auto mass
+scaling each frequency gets its own S_g, the largest that keeps I at numerics.inertial_number_max. I < 1e-3 is the quasi-static regime; I ≳ 1e-2 is
 dense-inertial.
 """
 
@@ -17,6 +18,7 @@ from pathlib import Path
 from vppsim.accuracy.study import measure_run, spec_with
 from vppsim.analysis.inertia import inertial_number
 from vppsim.pipeline import run_study
+from vppsim.scene.build import build_protocol
 from vppsim.spec.study import StudySpec
 
 #: Frequencies [Hz] of the default sweep on the quick study (20 Hz is the study's own).
@@ -59,8 +61,10 @@ def rate_dependence(
         points.append(
             RatePoint(
                 frequency=float(frequency),
-                inertial_number=inertial_number(variant),
-                physical_inertial_number=inertial_number(variant, with_mass_scaling=False),
+                inertial_number=inertial_number(
+                    variant, build_protocol(variant).numerics_of("oscillate").granule_mass_scaling
+                ),
+                physical_inertial_number=inertial_number(variant),
                 dissipated_energy=values["dissipated_energy"],
                 dissipated_energy_std=values["dissipated_energy_std"],
                 peak_force=values["peak_force"],

@@ -11,12 +11,12 @@ Quantities of the spec (SI):
 * γ̇ = 2π f A / s_h: the peak shear rate of the drive, amplitude A over the damper height, f with the time
   scaling applied (excitation.frequency × numerics.time_scaling);
 * d = 2 r_kg, the granule diameter;
-* ρ = granules.density × numerics.mass_scaling, the density the engine integrates (the physical granule density
-  with ``with_mass_scaling=False``);
+* ρ = granules.density × S_g, the density the engine integrates in the drive (S_g the granules' mass scaling;
+  1 gives the physical granule density);
 * p = loading.underpressure when it is positive (the foil presses the granules together); otherwise the
   gravity pressure at mid-height of a granular column of solid fraction GRAVITY_SOLID_FRACTION,
-  p_g = φ ρ g s_h / 2 with g = stages.fill.gravity when gravity stays on in the drive. Since the weight also
-  carries the mass scaling, I at p ≤ 0 does not depend on it.
+  p_g = φ ρ_phys g s_h / 2 with g = stages.fill.gravity when gravity stays on in the drive (the weight is the
+  physical one whatever the mass scaling).
 
 Nothing confining the granules (p = 0: no underpressure and no gravity in the drive) gives I = +inf, not NaN:
 the spec always has γ̇ > 0 (amplitude and frequency are positive), so I = γ̇ d √(ρ/p) grows without bound as
@@ -38,13 +38,9 @@ from vppsim.spec.study import StudySpec
 GRAVITY_SOLID_FRACTION = 0.6
 
 
-def _density(spec: StudySpec, with_mass_scaling: bool) -> float:
-    return spec.granules.density * (spec.numerics.mass_scaling if with_mass_scaling else 1.0)
-
-
-def confining_pressure(spec: StudySpec, *, with_mass_scaling: bool = True) -> float:
-    """p [Pa] of the inertial number: the underpressure when > 0, else the mid-height gravity pressure (of the
-    granules' weight with, or with ``with_mass_scaling=False`` without, the mass scaling).
+def confining_pressure(spec: StudySpec) -> float:
+    """p [Pa] of the inertial number: the underpressure when > 0, else the mid-height gravity pressure of the
+    granules' physical weight.
 
     Returns 0 when the underpressure is ≤ 0 and there is no gravity in the drive (nothing confines the grains).
     """
@@ -53,8 +49,7 @@ def confining_pressure(spec: StudySpec, *, with_mass_scaling: bool = True) -> fl
     fill = spec.stages.fill
     if not fill.gravity_in_drive or fill.gravity <= 0.0:
         return 0.0
-    density = _density(spec, with_mass_scaling)
-    return GRAVITY_SOLID_FRACTION * density * fill.gravity * spec.geometry.envelope_height / 2.0
+    return GRAVITY_SOLID_FRACTION * spec.granules.density * fill.gravity * spec.geometry.envelope_height / 2.0
 
 
 def shear_rate(spec: StudySpec) -> float:
@@ -63,14 +58,14 @@ def shear_rate(spec: StudySpec) -> float:
     return 2.0 * math.pi * frequency * spec.excitation.amplitude / spec.geometry.envelope_height
 
 
-def inertial_number(spec: StudySpec, *, with_mass_scaling: bool = True) -> float:
-    """I = γ̇ d √(ρ/p) of the oscillation stage (dimensionless); ρ includes the mass scaling unless
-    ``with_mass_scaling`` is False (then it is the physical granule density, in p's gravity pressure too).
+def inertial_number(spec: StudySpec, granule_mass_scaling: float = 1.0) -> float:
+    """I = γ̇ d √(ρ S_g / p) of the oscillation stage (dimensionless), ρ the physical granule density and S_g
+    ``granule_mass_scaling`` (1: the physical inertial number).
 
     ``inf`` when nothing confines the granules (p = 0; see the module docstring for why not NaN).
     """
-    pressure = confining_pressure(spec, with_mass_scaling=with_mass_scaling)
+    pressure = confining_pressure(spec)
     if pressure <= 0.0:
         return math.inf
     diameter = 2.0 * spec.granules.radius
-    return shear_rate(spec) * diameter * math.sqrt(_density(spec, with_mass_scaling) / pressure)
+    return shear_rate(spec) * diameter * math.sqrt(spec.granules.density * granule_mass_scaling / pressure)

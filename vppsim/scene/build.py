@@ -26,7 +26,8 @@ from vppsim.scene.envelope import (
     lattice_dimensions,
 )
 from vppsim.scene.granules import fill_volume, granules_that_fit, seed_granules
-from vppsim.scene.protocol import FillStage, Numerics, OscillateStage, PressuriseStage, Protocol
+from vppsim.scene.mass_scaling import MassScalingChoice, choose_mass_scaling
+from vppsim.scene.protocol import FillStage, Numerics, OscillateStage, PressuriseStage, Protocol, StageNumerics
 from vppsim.scene.scene import CylinderWall, EffectSet, MaterialTable, Motion, ParticleKind, Scene
 from vppsim.scene.timestep import critical_time_step
 from vppsim.scene.walls import bottom_plate_height, build_cylinder, build_planes, top_plate_height
@@ -53,7 +54,7 @@ def _effects(spec: StudySpec, has_granules: bool, has_particles: bool) -> Effect
         friction=any(angle > 0.0 for angle in angles),
         hertz_mindlin=spec.granules.contact_law == "hertz-mindlin",
         gravity=filling,
-        local_damping=spec.numerics.local_damping > 0.0,
+        local_damping=max(spec.numerics.local_damping.model_dump().values()) > 0.0,
         foil_links=foil,
         foil_bending=foil and spec.foil.bending_factor > 0.0,
         pressure=foil and spec.loading.underpressure != 0.0,
@@ -72,9 +73,8 @@ def build_scene(spec: StudySpec) -> Scene:
     """
     dimensions = lattice_dimensions(spec.geometry)
     foil = _uses_foil(spec)
-    mass_scaling = spec.numerics.mass_scaling
     foil_modulus = foil_sphere_modulus(spec.foil, spec.geometry)
-    foil_mass = foil_sphere_mass(spec.foil, spec.geometry, mass_scaling)
+    foil_mass = foil_sphere_mass(spec.foil, spec.geometry)
     foil_radius = spec.geometry.foil_sphere_radius
 
     if foil:
@@ -94,7 +94,7 @@ def build_scene(spec: StudySpec) -> Scene:
     if n_foil + n_granules == 0:
         raise ValueError("the scene has no particles: a rigid envelope with granules.count = 'none'")
 
-    granule_density = spec.granules.density * mass_scaling
+    granule_density = spec.granules.density
     radii = np.concatenate([np.full(n_foil, foil_radius), seeding.radii])
     masses = np.concatenate(
         [np.full(n_foil, foil_mass), 4.0 / 3.0 * math.pi * seeding.radii**3 * granule_density]
@@ -160,13 +160,37 @@ def _stage_order(spec: StudySpec) -> tuple[str, ...]:
     return order
 
 
-def build_protocol(spec: StudySpec) -> Protocol:
-    """The stage protocol of ``spec`` with the time scaling s applied.
+def stage_numerics(spec: StudySpec, scene: Scene) -> tuple[dict[str, StageNumerics], dict[str, MassScalingChoice]]:
+    """The numerics of the fill, pressurise and oscillate stages, and the mass-scaling choices behind them
+    ({"fill": ..., "drive": ...}). Pressurise and oscillate share the drive's masses (the switch from the fill's
+    happens at rest); each stage has its own local damping; the time step is numerics.time_step, or the safety
+    factor × the critical step of the scene at the stage's masses."""
+    numerics = spec.numerics
+    drive = choose_mass_scaling(spec, scene, numerics.mass_scaling)
+    fill = drive if numerics.fill_mass_scaling is None else choose_mass_scaling(spec, scene, numerics.fill_mass_scaling)
+
+    def of(choice: MassScalingChoice, damping: float) -> StageNumerics:
+        steps = critical_time_step(scene.scaled(choice.granules, choice.foil), numerics)
+        return StageNumerics(choice.granules, choice.foil, damping, steps["time_step"])
+
+    damping = numerics.local_damping
+    return (
+        {"fill": of(fill, damping.fill), "pressurise": of(drive, damping.pressurise),
+         "oscillate": of(drive, damping.oscillate)},
+        {"fill": fill, "drive": drive},
+    )
+
+
+def build_protocol(spec: StudySpec, scene: Scene | None = None) -> Protocol:
+    """The stage protocol of ``spec`` with the time scaling s applied; ``scene`` (default: built from ``spec``)
+    sets the stages' numerics (:func:`stage_numerics`).
 
     Drive frequency × s; ramp, hold, hold-max and fill quiet times ÷ s. The fill give-up time is not scaled
     (granules fall under gravity, which the scaling does not speed up). Sample interval: output.sample_interval,
     default 1 / (200 f) with the scaled f. ``fill`` is None when no granules are seeded.
     """
+    scene = scene if scene is not None else build_scene(spec)
+    numerics_by_stage, choices = stage_numerics(spec, scene)
     scaling = spec.numerics.time_scaling
     frequency = spec.excitation.frequency * scaling
     fill_spec = spec.stages.fill
@@ -188,7 +212,7 @@ def build_protocol(spec: StudySpec) -> Protocol:
             underpressure=loading.underpressure,
             ramp_time=loading.ramp_time / scaling,
             hold_time=loading.hold_time / scaling,
-            hold_kinetic_energy_ratio=loading.hold_kinetic_energy_ratio,
+            hold_unbalanced_force=loading.hold_unbalanced_force,
             hold_max_time=loading.hold_max_time / scaling,
         ),
         oscillate=OscillateStage(
@@ -197,6 +221,7 @@ def build_protocol(spec: StudySpec) -> Protocol:
             cycles=spec.excitation.cycles,
             sample_interval=sample_interval if sample_interval is not None else 1.0 / (SAMPLES_PER_CYCLE * frequency),
             snapshot_frames=spec.output.snapshot_frames,
+            ramp_cycles=spec.excitation.ramp_cycles,
         ),
         gravity=fill_spec.gravity,
         gravity_in_drive=fill_spec.gravity_in_drive,
@@ -204,28 +229,31 @@ def build_protocol(spec: StudySpec) -> Protocol:
             time_step_safety=numerics.time_step_safety,
             time_step=numerics.time_step,
             force_time_step=numerics.force_time_step,
-            local_damping=numerics.local_damping,
             neighbour_skin=numerics.neighbour_skin,
             threads=numerics.threads,
             max_overlap_ratio=numerics.max_overlap_ratio,
         ),
         restart_interval=spec.output.restart_interval,
-        mass_scaling=spec.numerics.mass_scaling,
+        stage_numerics=numerics_by_stage,
+        warnings=tuple(dict.fromkeys(choices["fill"].warnings + choices["drive"].warnings)),
         stages=_stage_order(spec),
         stage_options={name: dict(parameters) for name, parameters in spec.stages.options.items()},
     )
 
 
 def _fill_time_estimate(scene: Scene, protocol: Protocol) -> float:
-    """Seconds of the fill stage: the highest granule's free fall to the bottom plate plus the quiet time,
-    at most the fill give-up time; 0 without a fill stage."""
+    """Seconds of the fill stage: the highest granule's fall to the bottom plate plus the quiet time, at most the
+    fill give-up time; 0 without a fill stage. The weight is the physical one and the inertia S_g times it, so
+    the granules fall at g / S_g."""
     if protocol.fill is None:
         return 0.0
     granule_heights = scene.positions[scene.kind == ParticleKind.GRANULE, 2]
     bottom = min(plane.point[2] for plane in scene.planes)
     if protocol.gravity <= 0.0:
         return protocol.fill.max_time
-    fall = math.sqrt(2.0 * (granule_heights.max() - bottom) / protocol.gravity)
+    fill = protocol.numerics_of("fill")
+    acceleration = protocol.gravity / fill.granule_mass_scaling
+    fall = math.sqrt(2.0 * (granule_heights.max() - bottom) / acceleration)
     return min(fall + protocol.fill.quiet_time, protocol.fill.max_time)
 
 
@@ -234,24 +262,31 @@ def derived_quantities(spec: StudySpec) -> dict[str, int | float | str]:
 
     Lattice: n_kfc, n_kfh, s_rm [m], phi [rad], foil_particles, centre_particles (k, j both odd),
     pressure_centres (centres with four neighbours), foil_links, E_kf [Pa], link_normal_stiffness [N/m],
-    foil_sphere_mass [kg]. Granules: granules_seeded, granules_estimate (those that fit), fill_volume [m³].
-    Time: p_wave_time_step, spring_time_step, critical_time_step, time_step [s], steps_per_cycle.
-    Cost: fill_steps, pressurise_steps, oscillate_steps and particle_steps_estimate =
-    fill_steps × (foil + seeded granules) + (pressurise_steps + oscillate_steps) × (foil + min(seeded,
-    granules_estimate)). The fill time is the highest granule's free fall to the bottom plate plus the quiet
-    time (at most the give-up time); pressurising counts ramp + minimum hold (the equilibrium criterion may
-    extend it up to hold_max_time); oscillating counts cycles / f. All with the time scaling applied.
+    foil_sphere_mass [kg, physical]. Granules: granules_seeded, granules_estimate (those that fit), fill_volume
+    [m³]. Mass scaling (:mod:`vppsim.scene.mass_scaling`): granule_mass_scaling S_g and foil_mass_scaling S_f of
+    the drive, fill_granule_mass_scaling and fill_foil_mass_scaling, inertial_number of the drive at S_g and
+    physical_inertial_number, quasi_static_frequency [Hz] (where physical masses give I = inertial_number_max),
+    axial_mode_frequency [Hz] at S_f and foil_mass_scaling_bound. Time [s]:
+    p_wave_time_step, spring_time_step, critical_time_step at the drive's masses, physical_critical_time_step,
+    time_step (pressurise and drive) and fill_time_step, steps_per_cycle. Cost: fill_steps, pressurise_steps,
+    oscillate_steps and particle_steps_estimate = fill_steps × (foil + seeded granules) + (pressurise_steps +
+    oscillate_steps) × (foil + min(seeded, granules_estimate)). The fill time is the highest granule's fall to
+    the bottom plate at g / S_g plus the quiet time (at most the give-up time); pressurising counts ramp +
+    minimum hold (the equilibrium criterion may extend it up to hold_max_time); oscillating counts cycles / f.
+    All with the time scaling applied.
     """
     dimensions = lattice_dimensions(spec.geometry)
     scene = build_scene(spec)
-    protocol = build_protocol(spec)
-    steps = critical_time_step(scene, spec.numerics)
-    time_step = steps["time_step"]
+    numerics_by_stage, choices = stage_numerics(spec, scene)
+    protocol = build_protocol(spec, scene)
+    drive, fill = protocol.numerics_of("oscillate"), protocol.numerics_of("fill")
+    steps = critical_time_step(scene.scaled(drive.granule_mass_scaling, drive.foil_mass_scaling), spec.numerics)
+    time_step = drive.time_step
     granules_estimate = granules_that_fit(spec, dimensions) if scene.n_granules > 0 else 0
     lattice = scene.lattice
     pressurise_time = protocol.pressurise.ramp_time + protocol.pressurise.hold_time
     oscillate_time = protocol.oscillate.cycles / protocol.oscillate.frequency
-    fill_steps = math.ceil(_fill_time_estimate(scene, protocol) / time_step)
+    fill_steps = math.ceil(_fill_time_estimate(scene, protocol) / fill.time_step)
     pressurise_steps = math.ceil(pressurise_time / time_step)
     oscillate_steps = math.ceil(oscillate_time / time_step)
     after_fill_particles = scene.n_foil + min(scene.n_granules, granules_estimate)
@@ -273,10 +308,21 @@ def derived_quantities(spec: StudySpec) -> dict[str, int | float | str]:
         "fill_volume": fill_volume(spec, dimensions),
         "bottom_plate_z": bottom_plate_height(dimensions),
         "top_plate_z": top_plate_height(dimensions),
+        "granule_mass_scaling": drive.granule_mass_scaling,
+        "foil_mass_scaling": drive.foil_mass_scaling,
+        "fill_granule_mass_scaling": fill.granule_mass_scaling,
+        "fill_foil_mass_scaling": fill.foil_mass_scaling,
+        "inertial_number": choices["drive"].inertial_number,
+        "physical_inertial_number": choices["drive"].physical_inertial_number,
+        "quasi_static_frequency": choices["drive"].quasi_static_frequency,
+        "axial_mode_frequency": choices["drive"].axial_mode_frequency,
+        "foil_mass_scaling_bound": choices["drive"].foil_bound,
         "p_wave_time_step": steps["p_wave"],
         "spring_time_step": steps["spring"],
         "critical_time_step": steps["critical"],
+        "physical_critical_time_step": critical_time_step(scene)["critical"],
         "time_step": time_step,
+        "fill_time_step": fill.time_step,
         "steps_per_cycle": math.ceil(1.0 / (protocol.oscillate.frequency * time_step)),
         "fill_steps": fill_steps,
         "pressurise_steps": pressurise_steps,

@@ -256,8 +256,8 @@ def foil_sphere_modulus(foil: FoilSpec, geometry: GeometrySpec) -> float:
     return membrane_equivalent_modulus(foil, geometry)
 
 
-def foil_sphere_mass(foil: FoilSpec, geometry: GeometrySpec, mass_scaling: float) -> float:
-    """Mass of one foil sphere [kg], mass scaling included.
+def foil_sphere_mass(foil: FoilSpec, geometry: GeometrySpec) -> float:
+    """Physical mass of one foil sphere [kg] (the engine applies the mass scaling).
 
     'material': (4/3) π r_kf³ ρ_f. 'areal': the spheres carry the foil's areal mass ρ_f t_f; a centre's
     4 r_kf × 4 r_kf cell holds three spheres (one centre, half of each of its four neighbours), so each sphere
@@ -268,7 +268,7 @@ def foil_sphere_mass(foil: FoilSpec, geometry: GeometrySpec, mass_scaling: float
         mass = 4.0 / 3.0 * math.pi * radius**3 * foil.density
     else:
         mass = foil.density * geometry.foil_thickness * 16.0 * radius**2 / 3.0
-    return mass * mass_scaling
+    return mass
 
 
 def foil_link_law(foil: FoilSpec, geometry: GeometrySpec) -> FoilLinkLaw:

@@ -26,7 +26,7 @@ class PressuriseStage:
     underpressure: float  # Pa, > 0 pushes the foil inward
     ramp_time: float  # s (0 = step)
     hold_time: float  # s, minimum hold
-    hold_kinetic_energy_ratio: float  # hold ends when E_kin < ratio * E_elastic (after hold_time)
+    hold_unbalanced_force: float  # hold ends when the unbalanced force <= this (after hold_time)
     hold_max_time: float  # s
 
 
@@ -39,6 +39,28 @@ class OscillateStage:
     cycles: int
     sample_interval: float  # s between recorded samples
     snapshot_frames: int = 0  # particle snapshots spread evenly over the drive (plus one at each stage end)
+    ramp_cycles: float = 0.0  # the amplitude ramps in as (1 - cos(pi t / T_r)) / 2 over this many cycles
+
+
+@dataclasses.dataclass(frozen=True)
+class StageNumerics:
+    """What one stage integrates with: the mass scaling per body class (inertia only), Cundall's local damping
+    λ and the time step [s]."""
+
+    granule_mass_scaling: float
+    foil_mass_scaling: float
+    local_damping: float
+    time_step: float
+
+
+def uniform_stage_numerics(
+    time_step: float, local_damping: float = 0.0, granule_mass_scaling: float = 1.0, foil_mass_scaling: float = 1.0
+) -> dict[str, StageNumerics]:
+    """``Protocol.stage_numerics`` with the same numerics in the fill, pressurise and oscillate stages (for
+    protocols built by hand)."""
+    numerics = StageNumerics(float(granule_mass_scaling), float(foil_mass_scaling), float(local_damping),
+                             float(time_step))
+    return {name: numerics for name in ("fill", "pressurise", "oscillate")}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,7 +68,6 @@ class Numerics:
     time_step_safety: float
     time_step: float | None  # explicit step, s
     force_time_step: bool
-    local_damping: float
     neighbour_skin: float  # fraction of the smallest radius
     threads: int  # 0 = all cores
     max_overlap_ratio: float
@@ -68,5 +89,14 @@ class Protocol:
     stage_options: dict[str, dict[str, float]] = dataclasses.field(default_factory=dict)
     #: s of wall time between restart checkpoints within a stage (one is written at every stage end too)
     restart_interval: float = 120.0
-    #: the factor every mass carries (numerics.mass_scaling): after the fill, gravity acts on the physical mass
-    mass_scaling: float = 1.0
+    #: {stage name: StageNumerics} of "fill", "pressurise" and "oscillate"; a registered stage takes the drive's
+    #: ("oscillate"). Empty: physical masses, no damping, the engine's own step (scenes built by hand).
+    stage_numerics: dict[str, StageNumerics] = dataclasses.field(default_factory=dict)
+    #: sentences the run must warn of before it starts (the mass scaling's choice; run.log, run.nc)
+    warnings: tuple[str, ...] = ()
+
+    def numerics_of(self, stage: str) -> StageNumerics | None:
+        """The numerics stage ``stage`` runs with (registered stages: the drive's), or None when none are set."""
+        if not self.stage_numerics:
+            return None
+        return self.stage_numerics.get(stage, self.stage_numerics["oscillate"])

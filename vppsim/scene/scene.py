@@ -72,7 +72,7 @@ class MaterialTable:
     young_modulus: np.ndarray  # Pa
     poisson_ratio: np.ndarray  # k_s/k_n (Yade convention), -
     friction_angle: np.ndarray  # rad
-    density: np.ndarray  # kg/m^3 (already multiplied by the mass scaling)
+    density: np.ndarray  # kg/m^3, physical (the engine applies the mass scaling per stage)
 
 
 @dataclasses.dataclass
@@ -146,7 +146,7 @@ class Scene:
 
     positions: np.ndarray  # (N, 3) m
     radii: np.ndarray  # (N,) m
-    masses: np.ndarray  # (N,) kg, mass scaling applied
+    masses: np.ndarray  # (N,) kg, physical (see :meth:`Scene.scaled`)
     material: np.ndarray  # (N,) int32 index into ``materials``
     kind: np.ndarray  # (N,) int8 ParticleKind
     motion: np.ndarray  # (N,) int8 Motion
@@ -178,3 +178,14 @@ class Scene:
     def moments_of_inertia(self) -> np.ndarray:
         """(N,) kg m² of solid spheres, 2/5 m r²."""
         return 0.4 * self.masses * self.radii**2
+
+    def mass_factors(self, granules: float, foil: float) -> np.ndarray:
+        """(N,) the mass scaling factor of every particle: ``granules`` for granules, ``foil`` for foil spheres."""
+        return np.where(self.kind == ParticleKind.GRANULE, float(granules), float(foil))
+
+    def scaled(self, granules: float, foil: float) -> "Scene":
+        """This scene with every granule's mass x ``granules`` and every foil sphere's x ``foil`` (inertia only:
+        what the integrator sees; the weight stays the physical mass x g)."""
+        if granules == 1.0 and foil == 1.0:
+            return self
+        return dataclasses.replace(self, masses=self.masses * self.mass_factors(granules, foil))

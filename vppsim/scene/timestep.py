@@ -67,8 +67,27 @@ def _stiffest_contact(scene: Scene) -> np.ndarray:
     return np.max(partner_stiffness, axis=0)
 
 
+def particle_time_steps(scene: Scene) -> dict[str, np.ndarray]:
+    """Per-particle estimates [s], (N,) each: ``p_wave``, ``spring`` (rotational included where links bend) and
+    ``critical`` (their minimum). Each scales exactly with √(the particle's mass factor): the stiffnesses do not
+    depend on the masses."""
+    modulus = scene.materials.young_modulus[scene.material]
+    density = scene.masses / (4.0 / 3.0 * math.pi * scene.radii**3)
+    p_wave = scene.radii / np.sqrt(modulus / density)
+    links = _links_per_particle(scene)
+    link_normal = scene.link_law.normal_stiffness if scene.link_law is not None else 0.0
+    stiffness = links * link_normal + _stiffest_contact(scene)
+    spring = np.sqrt(scene.masses / stiffness)
+    if scene.link_law is not None and scene.link_law.bending_stiffness > 0.0:
+        bent = links > 0
+        rotational = np.sqrt(scene.moments_of_inertia[bent] / (links[bent] * scene.link_law.bending_stiffness))
+        spring[bent] = np.minimum(spring[bent], rotational)
+    return {"p_wave": p_wave, "spring": spring, "critical": np.minimum(p_wave, spring)}
+
+
 def critical_time_step(scene: Scene, numerics: TimeStepSettings | None = None) -> dict[str, float]:
-    """Time-step estimates [s] of ``scene``: keys ``p_wave``, ``spring``, ``critical``, ``time_step``.
+    """Time-step estimates [s] of ``scene`` at its masses: keys ``p_wave``, ``spring``, ``critical``,
+    ``time_step``.
 
     ``numerics`` (default: NumericsSpec defaults) supplies the explicit step or the safety factor.
     Raises ValueError for a scene without particles.
@@ -76,21 +95,9 @@ def critical_time_step(scene: Scene, numerics: TimeStepSettings | None = None) -
     if scene.n_particles == 0:
         raise ValueError("a scene without particles has no time step")
     numerics = numerics if numerics is not None else NumericsSpec()
-    modulus = scene.materials.young_modulus[scene.material]
-    density = scene.masses / (4.0 / 3.0 * math.pi * scene.radii**3)
-    p_wave = float(np.min(scene.radii / np.sqrt(modulus / density)))
-
-    links = _links_per_particle(scene)
-    link_normal = scene.link_law.normal_stiffness if scene.link_law is not None else 0.0
-    stiffness = links * link_normal + _stiffest_contact(scene)
-    spring = float(np.min(np.sqrt(scene.masses / stiffness)))
-    if scene.link_law is not None and scene.link_law.bending_stiffness > 0.0:
-        bent = links > 0
-        rotational = np.sqrt(
-            scene.moments_of_inertia[bent] / (links[bent] * scene.link_law.bending_stiffness)
-        )
-        spring = min(spring, float(rotational.min()))
-
+    steps = particle_time_steps(scene)
+    p_wave = float(steps["p_wave"].min())
+    spring = float(steps["spring"].min())
     critical = min(p_wave, spring)
     time_step = numerics.time_step if numerics.time_step is not None else numerics.time_step_safety * critical
     return {"p_wave": p_wave, "spring": spring, "critical": critical, "time_step": float(time_step)}

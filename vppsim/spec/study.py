@@ -112,12 +112,18 @@ class LoadingSpec(_Section):
         0.01, ge=0, description="Time to ramp p from 0 to its value [s] (0 = a pressure step). CHOICE: 0.01 s."
     )
     hold_time: float = Field(0.01, ge=0, description="Minimum hold at full pressure before the drive [s].")
-    hold_kinetic_energy_ratio: float = Field(
-        1e-4,
+    hold_unbalanced_force: float = Field(
+        1e-2,
         gt=0,
-        description="Hold ends when kinetic energy < this x the elastic energy (equilibrium criterion).",
+        description=(
+            "Hold ends (after hold_time) when the unbalanced force, the mean resultant force on the free bodies "
+            "over the mean interaction force (Yade's unbalancedForce, weight included), is at most this. "
+            "CHOICE: 1e-2."
+        ),
     )
-    hold_max_time: float = Field(0.05, gt=0, description="Give up waiting for equilibrium after this long [s].")
+    hold_max_time: float = Field(
+        0.05, gt=0, description="Give up waiting for equilibrium after this long [s]; a warning in run.log and run.nc."
+    )
 
 
 class ExcitationSpec(_Section):
@@ -132,6 +138,14 @@ class ExcitationSpec(_Section):
         description="f [Hz]. CHOICE: 20 Hz, already a time scaling of the ~1 Hz tests; see numerics.time_scaling.",
     )
     cycles: int = Field(15, ge=1, description="Number of drive cycles (paper: 15).")
+    ramp_cycles: float = Field(
+        1.0,
+        ge=0,
+        description=(
+            "The amplitude ramps in smoothly, A (1 - cos(pi t / T_r)) / 2, over this many cycles (0 = a velocity "
+            "jump of A omega at the start); cycles inside the ramp are not steady. CHOICE: 1."
+        ),
+    )
     waveform: Literal["sine"] = Field("sine", description="Drive waveform.")
     driven_rows: int = Field(3, ge=1, description="Top envelope rows moved with the top plate (paper: 3).")
     fixed_rows: int = Field(1, ge=1, description="Bottom envelope rows held fixed (paper: 1).")
@@ -168,6 +182,59 @@ class StagesSpec(_Section):
     )
 
 
+def _per_class(value: Any) -> Any:
+    """A scalar (or 'auto') stands for the same factor of every body class."""
+    if isinstance(value, (int, float, str)) and not isinstance(value, bool):
+        return {"granules": value, "foil": value}
+    return value
+
+
+class MassScalingSpec(_Section):
+    """Mass scaling per body class: every mass of the class x the factor (inertia only; the weight stays the
+    physical mass x g). 'auto' lets vppsim choose it (see numerics.mass_scaling)."""
+
+    granules: float | Literal["auto"] = Field(
+        "auto",
+        description=(
+            "S_g. 'auto': the largest factor with the drive's inertial number I = gamma_dot d sqrt(rho S_g / p) <= "
+            "numerics.inertial_number_max (at least 1; a warning names the quasi-static frequency when even 1 "
+            "exceeds it)."
+        ),
+    )
+    foil: float | Literal["auto"] = Field(
+        "auto",
+        description=(
+            "S_f. 'auto': the smallest factor that lifts the foil spheres' critical step to the granules', bounded "
+            "so that the envelope's lowest axial mode stays above 10 x the drive frequency."
+        ),
+    )
+
+    @field_validator("granules", "foil")
+    @classmethod
+    def _at_least_one(cls, factor: float | str) -> float | str:
+        if not isinstance(factor, str) and factor < 1.0:
+            raise ValueError("a mass scaling factor must be at least 1 (1 = physical masses), or 'auto'")
+        return factor
+
+
+class LocalDampingSpec(_Section):
+    """Yade's Cundall local damping lambda per stage (0 = off; the drive's loop must be friction's, not this)."""
+
+    fill: float = Field(0.2, ge=0, lt=1, description="While the granules pour in. CHOICE: 0.2 (Yade's usual).")
+    pressurise: float = Field(
+        0.2, ge=0, lt=1, description="Ramp and hold, to reach equilibrium before the drive. CHOICE: 0.2."
+    )
+    oscillate: float = Field(
+        0.0,
+        ge=0,
+        lt=1,
+        description=(
+            "The drive (and registered stages). CHOICE: 0, off: damping in the drive dissipated half the loop "
+            "(README 'Accuracy and cost')."
+        ),
+    )
+
+
 class NumericsSpec(_Section):
     """Integration and engine settings."""
 
@@ -176,16 +243,32 @@ class NumericsSpec(_Section):
     )
     time_step: float | None = Field(None, gt=0, description="Explicit time step [s]; overrides the safety factor.")
     force_time_step: bool = Field(False, description="Allow a time step above the stability limit.")
-    local_damping: float = Field(0.2, ge=0, lt=1, description="Yade's Cundall local damping lambda (0 = off).")
-    mass_scaling: float = Field(
-        100.0,
-        ge=1,
+    local_damping: LocalDampingSpec = Field(
+        default_factory=LocalDampingSpec,
+        description="Cundall local damping per stage: {fill, pressurise, oscillate}; a number sets every stage.",
+    )
+    mass_scaling: MassScalingSpec = Field(
+        default_factory=MassScalingSpec,
         description=(
-            "All densities x this: inertia only (raises the critical step by its square root); the weight stays "
-            "the physical one after the fill (gravity acts on mass / this). CHOICE: 100, for speed; it adds "
-            "inertia that overstated E_d by ~80 % on the quick study when the weight was scaled too (README "
-            "'Accuracy and cost', measured before the weight became physical)."
+            "Mass scaling of the pressurise and drive stages per body class: {granules: S_g, foil: S_f}; a number "
+            "or 'auto' sets both. Inertia only: gravity acts on the physical masses in every stage. CHOICE: auto "
+            "for both (vppsim show prints the factors chosen, I and the time step)."
         ),
+    )
+    fill_mass_scaling: MassScalingSpec | None = Field(
+        default_factory=lambda: MassScalingSpec(granules=1.0, foil="auto"),
+        description=(
+            "Mass scaling of the fill stage ({granules, foil}, a number or 'auto'; null = the drive's). The switch "
+            "to the drive's happens with the packing at rest, its kinetic-energy change booked in the ledger. "
+            "CHOICE: physical granules (the weight is physical, so heavier granules would only fall slower and "
+            "trip the fill's time-based criteria early) and auto foil: the packing is the same whatever the "
+            "drive's scaling."
+        ),
+    )
+    inertial_number_max: float = Field(
+        1.0e-3,
+        gt=0,
+        description="Largest inertial number of the drive that auto mass scaling allows (quasi-static below ~1e-3).",
     )
     time_scaling: float = Field(
         1.0, gt=0, description="Protocol speed-up: drive frequency x this, ramp and hold times / this."
@@ -205,6 +288,18 @@ class NumericsSpec(_Section):
             "0.06 MPa); a diverging run passes 25 % within a few steps."
         ),
     )
+
+    @field_validator("mass_scaling", "fill_mass_scaling", mode="before")
+    @classmethod
+    def _mass_scaling_shorthand(cls, value: Any) -> Any:
+        return _per_class(value)
+
+    @field_validator("local_damping", mode="before")
+    @classmethod
+    def _damping_shorthand(cls, value: Any) -> Any:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return {"fill": value, "pressurise": value, "oscillate": value}
+        return value
 
 
 class OutputSpec(_Section):
