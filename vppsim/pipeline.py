@@ -9,9 +9,10 @@ import xarray as xr
 
 from vppsim.sources import engine_version
 from vppsim.analysis.inertia import inertial_number
-from vppsim.analysis.loops import LoopDataError, add_cycle_metrics
+from vppsim.analysis.loops import LoopDataError, add_cycle_metrics, quasi_static_warnings
 from vppsim.engine.backend import StageProgress
 from vppsim.preflight import preflight
+from vppsim.scene.protocol import Protocol
 from vppsim.spec.load import dump_spec, spec_hash
 from vppsim.spec.study import StudySpec
 from vppsim.store.runs import RunWriter, find_finished_run, run_id
@@ -29,12 +30,34 @@ class RunOutcome:
 
 
 def _with_cycle_metrics(dataset: xr.Dataset) -> xr.Dataset:
-    """The run dataset with its per-cycle loop metrics (on a ``cycle`` dimension), when it has cycles."""
+    """The run dataset with its per-cycle loop metrics (on a ``cycle`` dimension), when it has cycles, and the
+    warnings of a drive that was not quasi-static appended to its ``warnings`` attribute."""
     try:
-        return add_cycle_metrics(dataset)
+        dataset = add_cycle_metrics(dataset)
     except LoopDataError as error:
         dataset.attrs["cycle_metrics"] = f"not computed: {error}"
         return dataset
+    warnings = [*str(dataset.attrs.get("warnings", "")).splitlines(), *quasi_static_warnings(dataset)]
+    dataset.attrs["warnings"] = "\n".join(dict.fromkeys(warnings))
+    return dataset
+
+
+def numerics_attributes(spec: StudySpec, protocol: Protocol) -> dict[str, float]:
+    """Run attributes of the stages' numerics: the mass scaling per class of the drive and the fill, the local
+    damping per stage, the fill's time step [s] and the drive's inertial number at S_g (and at S = 1)."""
+    fill, drive = protocol.numerics_of("fill"), protocol.numerics_of("oscillate")
+    return {
+        "granule_mass_scaling": drive.granule_mass_scaling,
+        "foil_mass_scaling": drive.foil_mass_scaling,
+        "fill_granule_mass_scaling": fill.granule_mass_scaling,
+        "fill_foil_mass_scaling": fill.foil_mass_scaling,
+        "fill_time_step": fill.time_step,
+        **{f"local_damping_{name}": protocol.numerics_of(name).local_damping
+           for name in ("fill", "pressurise", "oscillate")},
+        "inertial_number": inertial_number(spec, drive.granule_mass_scaling),
+        "physical_inertial_number": inertial_number(spec),
+        "drive_ramp_cycles": protocol.oscillate.ramp_cycles,
+    }
 
 
 def run_identifier(spec: StudySpec, backend_name: str | None = None) -> str:
@@ -76,7 +99,9 @@ def run_study(
         result = backend.run(
             scene, protocol, progress=progress, checkpoint=writer.checkpoint, restart=writer.restart_directory
         )
-        result.attrs["inertial_number"] = inertial_number(spec)
+        result.attrs.update(numerics_attributes(spec, protocol))
+        warnings = [*protocol.warnings, *result.attrs.get("warnings", "").splitlines()]
+        result.attrs["warnings"] = "\n".join(dict.fromkeys(warnings))
         writer.finish(result, enrich=_with_cycle_metrics)
     resumed = "" if writer.resumed_checkpoint is None else writer.resumed_checkpoint.name
     return RunOutcome(

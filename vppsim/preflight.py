@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from vppsim.engine.backend import Backend, choose_time_step
+from vppsim.engine.backend import Backend, check_time_steps
 from vppsim.engine.registry import check_available, get_backend
 from vppsim.scene.build import build_protocol, build_scene
 from vppsim.scene.protocol import Protocol
@@ -44,11 +44,11 @@ def preflight(spec: StudySpec) -> tuple[Backend, Scene, Protocol]:
     """
     backend = get_backend(spec.backend.name, spec.backend.options, require_available=False)
     scene = build_scene(spec)
-    protocol = build_protocol(spec)
+    protocol = build_protocol(spec, scene)
     backend.capabilities().check(backend.name, scene.effects)
     scene_checks = SCENE_CHECKS.get(backend.name)
     if scene_checks is not None:
         scene_checks(scene, protocol)
-    choose_time_step(scene, protocol)
+    check_time_steps(scene, protocol)
     check_available(backend)
     return backend, scene, protocol

@@ -63,7 +63,12 @@ class LedgerLoop:
         return math.pi * self.viscous_damping * self.omega * self.amplitude**2
 
     def foil_share_at_peak(self) -> float:
-        """link_elastic_energy / elastic_energy at x = +A."""
+        """The links' share of the energy a full stroke stores, E(+A) + E(−A) − 2 E(0) of link_elastic_energy over
+        that of elastic_energy: k_l A² / k A² (the energies at rest and the linear term β x cancel)."""
+        return self.link_stiffness / self.stiffness
+
+    def foil_share_of_the_energy_at_peak(self) -> float:
+        """link_elastic_energy / elastic_energy at x = +A: what the stroke share must not be confused with."""
         a = self.amplitude
         link = self.link_energy_at_rest + 0.5 * self.link_stiffness * a**2 + self.link_asymmetry * a
         total = self.link_energy_at_rest + self.contact_energy_at_rest + 0.5 * self.stiffness * a**2

@@ -88,13 +88,16 @@ def test_friction_and_local_damping_per_cycle_are_the_known_split(viscous_dampin
     np.testing.assert_allclose(metrics["dissipated_energy"], friction + damping, rtol=1e-5)
 
 
-def test_foil_elastic_share_is_taken_at_the_largest_displacement():
+def test_foil_elastic_share_is_the_links_share_of_the_energy_the_stroke_stores():
+    """k_l / k, whatever the energies at rest (the pre-stress of a pressurised foil) and the linear term: not the
+    links' share of all the energy stored at the peak, which the energy at rest dominates."""
     loop = LedgerLoop()
     metrics = cycle_metrics(ledger_loop_dataset(loop))
-    np.testing.assert_allclose(metrics["foil_elastic_share"], loop.foil_share_at_peak(), rtol=1e-9)
-    # The share at the smallest displacement is another number: the test tells the two peaks apart.
-    at_minimum = dataclasses.replace(loop, link_asymmetry=-loop.link_asymmetry).foil_share_at_peak()
-    assert abs(at_minimum / loop.foil_share_at_peak() - 1.0) > 0.1
+    np.testing.assert_allclose(metrics["foil_elastic_share"], loop.foil_share_at_peak(), rtol=1e-6)
+    assert abs(loop.foil_share_of_the_energy_at_peak() / loop.foil_share_at_peak() - 1.0) > 0.1
+    prestressed = dataclasses.replace(loop, link_energy_at_rest=1.0, link_asymmetry=-loop.link_asymmetry)
+    np.testing.assert_allclose(cycle_metrics(ledger_loop_dataset(prestressed))["foil_elastic_share"],
+                               loop.foil_share_at_peak(), rtol=1e-6)
 
 
 def test_a_run_nc_without_link_elastic_energy_has_no_foil_share():
@@ -199,6 +202,15 @@ def test_an_inertial_number_above_the_quasi_static_bound_warns(inertial_number, 
     assert len(found) == int(warns)
     if warns:
         assert f"{inertial_number:.3g}" in found[0] and "S_g = 10" in found[0]
+        assert "even at physical masses" not in found[0]  # physical_inertial_number not given: nothing to say
+
+
+def test_a_drive_too_fast_even_at_physical_masses_names_the_quasi_static_frequency():
+    """I = 3e-3 at physical masses and f = 20 Hz: quasi-static at 20 x 1e-3 / 3e-3 = 6.67 Hz or below."""
+    dataset = add_cycle_metrics(ledger_loop_dataset(LedgerLoop(), inertial_number=3e-3, physical_inertial_number=3e-3,
+                                                    granule_mass_scaling=1.0))
+    found = [line for line in quasi_static_warnings(dataset) if "inertial number" in line]
+    assert len(found) == 1 and "6.67 Hz or below" in found[0]
 
 
 def test_a_damping_share_above_two_percent_warns():

@@ -23,11 +23,15 @@ QUICK_STUDY = Path(__file__).resolve().parents[2] / "studies" / "quick.yaml"
 SETTLE_TIME = 0.004  # s
 #: The settle stage between pressurise and drive (on the backends' foil-only run, conftest.FOIL_ONLY_OVERRIDES),
 #: the drive's one cycle without the amplitude ramp: a single ramped cycle holds no full cycle of the sine, so
-#: the quasi-static indicators below could not be measured.
+#: the quasi-static indicators below could not be measured. The envelope is inflated (10 kPa of overpressure):
+#: an empty net under an underpressure collapses, and with the drive undamped which way it buckles is set by
+#: rounding (moving the free positions by 1e-15 relative changed force_fixed by 1.7 %), so the two backends
+#: could only be compared on a path that does not amplify their different sums.
 SETTLE_OVERRIDES = (
     "stages.order=[build, fill, pressurise, settle, oscillate]",
     f"stages.options={{settle: {{duration: {SETTLE_TIME}}}}}",
     "excitation.ramp_cycles=0",
+    "loading.underpressure=-0.01e6",
 )
 
 
@@ -86,7 +90,7 @@ def test_a_registered_stage_runs_between_pressurise_and_drive_on_both_backends(s
     # the pressure the settle stage holds is the pressurise stage's target, on both
     for result in (numba, yade):
         held = result.series["underpressure"][result.stage == settle_code]
-        assert np.all(held == result.series["underpressure"][result.stage == 2][-1]) and held[0] > 0
+        assert np.all(held == result.series["underpressure"][result.stage == 2][-1]) and held[0] != 0.0
 
 
 @pytest.mark.yade

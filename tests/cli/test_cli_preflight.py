@@ -153,6 +153,6 @@ def test_validate_refuses_a_time_step_above_the_stability_limit(tmp_path, monkey
     )
 
     assert refused.exit_code == USER_ERROR_EXIT_CODE, refused.output
-    assert "the time step 0.0001 s exceeds the stability limit" in refused.stderr
+    assert "the time step 0.0001 s of the fill stage exceeds the stability limit" in refused.stderr
     assert "numerics.force_time_step=true" in refused.stderr
     assert forced.exit_code == 0, forced.output

@@ -216,3 +216,28 @@ def test_compiled_variants_are_named_by_their_flags_and_the_engine_sources(scene
     assert all(name.endswith(ENGINE_SOURCE_DIGEST) for name in names), names
     with pytest.raises(TypeError, match="bools"):
         compile_variant(lambda: None, False, threads=2)
+
+
+def test_stage_numerics_scale_the_inertia_not_the_weight_and_book_the_kinetic_energy(scenes):
+    """set_numerics(S_g = 25): the falling sphere's mass is 25 m, its weight stays m g, so it accelerates at g / 25
+    from then on; its kinetic energy jumps 25-fold at the switch and the ledger books the jump (the residual does not
+    move); the gravity work stays m g times the drop, and the residual stays the leapfrog's half-step offset (the
+    kinetic energy is taken at v_{n+1/2}): below m g |v| dt."""
+    scene = scenes.granular_scene(np.array([[0.0, 0.0, 1.0]]), scenes.RADIUS, gravity=9.81)
+    sim = scenes.simulation(scene, 1e-4)
+    sim.advance(100)
+    before = sim.ledger()
+    velocity = float(sim.bodies.velocity[0, 2])
+    sim.set_numerics(granule_mass_scaling=25.0, foil_mass_scaling=1.0, local_damping=0.0, time_step=5e-4)
+    switched = sim.ledger()
+    assert sim.bodies.mass[0] == pytest.approx(25.0 * scene.masses[0], rel=1e-15)
+    assert sim.bodies.inertia[0] == pytest.approx(0.4 * 25.0 * scene.masses[0] * scenes.RADIUS**2, rel=1e-15)
+    assert switched.kinetic_energy == pytest.approx(25.0 * before.kinetic_energy, rel=1e-12)
+    assert switched.energy_residual == pytest.approx(before.energy_residual, abs=1e-15 * switched.kinetic_energy)
+    assert sim.time_step == 5e-4
+    sim.advance(200)
+    assert sim.bodies.velocity[0, 2] == pytest.approx(velocity - 200 * 5e-4 * 9.81 / 25.0, rel=1e-12)
+    drop = 1.0 - float(sim.bodies.position[0, 2])
+    assert sim.ledger().gravity_work == pytest.approx(scene.masses[0] * 9.81 * drop, rel=1e-12)
+    offset = scene.masses[0] * 9.81 * abs(float(sim.bodies.velocity[0, 2])) * sim.time_step
+    assert abs(sim.ledger().energy_residual) < offset < 1e-2 * sim.ledger().kinetic_energy

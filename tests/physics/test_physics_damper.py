@@ -100,15 +100,15 @@ def sampling_yardstick(dataset: xr.Dataset) -> np.ndarray:
 
 @pytest.mark.parametrize("underpressure", REDUCED_PRESSURES, ids=["0 MPa", "0.09 MPa"])
 def test_loops_are_closed_with_positive_area(reduced_runs, underpressure):
-    """Every cycle: ∮ F dx > 0, and the sampled loop area equals the ledger's exact drive work over the cycle
+    """Every cycle: ∮ F dx > 0, and the sampled loop area equals E_d, the ledger's exact drive work over the cycle,
     within 3 % or within what halving the sampling moves the area by, whichever is larger."""
     dataset = reduced_runs[underpressure]
-    dissipated = dataset["dissipated_energy"].values
-    drive_work = dataset["cycle_drive_work"].values
-    assert dissipated.size == 2
-    assert np.all(dissipated > 0.0)
+    area = dataset["loop_area"].values
+    drive_work = dataset["dissipated_energy"].values
+    assert area.size == 2
+    assert np.all(area > 0.0)
     bound = np.maximum(0.03 * np.abs(drive_work), sampling_yardstick(dataset))
-    assert np.all(np.abs(dissipated - drive_work) <= bound), (dissipated, drive_work, bound)
+    assert np.all(np.abs(area - drive_work) <= bound), (area, drive_work, bound)
 
 
 @pytest.mark.parametrize("underpressure", REDUCED_PRESSURES, ids=["0 MPa", "0.09 MPa"])

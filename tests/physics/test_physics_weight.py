@@ -15,7 +15,8 @@ from vppsim.engine import driver
 from vppsim.engine.backend import scene_geometry
 from vppsim.engine.numba.backend import NumbaBackend
 from vppsim.scene.primitives import granular_scene, plane
-from vppsim.scene.protocol import Numerics, OscillateStage, PressuriseStage, Protocol
+from vppsim.scene.protocol import Numerics, OscillateStage, PressuriseStage, Protocol, uniform_stage_numerics
+from vppsim.scene.timestep import critical_time_step
 
 RADIUS = 1.0e-3  # m
 DENSITY = 1050.0  # kg/m^3, physical
@@ -24,18 +25,21 @@ GRAVITY = 9.81  # m/s^2
 GRANULES = 8
 
 
-def stack_protocol(hold_time: float) -> Protocol:
-    """No fill; the pressurise stage's hold (no pressure on a scene without a foil) as the time to settle."""
+def stack_protocol(scene, hold_time: float) -> Protocol:
+    """No fill; the pressurise stage's hold (no pressure on a scene without a foil) as the time to settle, the
+    masses of ``scene`` (physical) x MASS_SCALING."""
+    time_step = 0.3 * critical_time_step(scene.scaled(MASS_SCALING, MASS_SCALING))["critical"]
     return Protocol(
         fill=None,
         pressurise=PressuriseStage(underpressure=0.0, ramp_time=0.0, hold_time=hold_time,
-                                   hold_kinetic_energy_ratio=0.0, hold_max_time=hold_time),
+                                   hold_unbalanced_force=0.0, hold_max_time=hold_time),
         oscillate=OscillateStage(amplitude=0.0, frequency=10.0, cycles=1, sample_interval=1e-3),
         gravity=GRAVITY,
         gravity_in_drive=True,
-        numerics=Numerics(time_step_safety=0.3, time_step=None, force_time_step=False, local_damping=0.2,
-                          neighbour_skin=0.2, threads=1, max_overlap_ratio=0.05),
-        mass_scaling=MASS_SCALING,
+        numerics=Numerics(time_step_safety=0.3, time_step=None, force_time_step=False, neighbour_skin=0.2, threads=1,
+                          max_overlap_ratio=0.05),
+        stage_numerics=uniform_stage_numerics(time_step, local_damping=0.2, granule_mass_scaling=MASS_SCALING,
+                                              foil_mass_scaling=MASS_SCALING),
     )
 
 
@@ -43,16 +47,17 @@ def test_a_column_at_rest_under_mass_scaling_weighs_its_physical_weight():
     heights = RADIUS * (1.0 + 2.0 * np.arange(GRANULES))
     positions = np.column_stack([np.zeros(GRANULES), np.zeros(GRANULES), heights])
     bottom = plane(0.0, friction_angle=0.0)
-    scene = granular_scene(positions, RADIUS, friction_angle=0.0, density=DENSITY * MASS_SCALING, planes=[bottom],
+    scene = granular_scene(positions, RADIUS, friction_angle=0.0, density=DENSITY, planes=[bottom],
                            gravity=GRAVITY, local_damping=True)
-    protocol = stack_protocol(hold_time=0.3)
+    protocol = stack_protocol(scene, hold_time=0.3)
     port = NumbaBackend().port(scene, protocol)
     run = driver.ProtocolRun(port, dataclasses.asdict(protocol), scene_geometry(scene))
     completed, failure = run.run(until="pressurise")
     assert not failure
 
     sim = port.sim
-    physical_weight = float(sim.bodies.mass.sum()) / MASS_SCALING * GRAVITY
+    assert np.allclose(sim.bodies.mass, MASS_SCALING * scene.masses, rtol=1e-15)  # the inertia is scaled
+    physical_weight = float(scene.masses.sum()) * GRAVITY
     on_plate = float(sim.walls.force_on_particle[:, 0, 2].sum())  # the plate pushes the stack up
     assert np.abs(sim.bodies.position[:, :2]).max() == 0.0  # the stack stayed a stack
     assert abs(on_plate - physical_weight) <= 1e-3 * physical_weight, on_plate / physical_weight

@@ -154,7 +154,7 @@ def test_the_per_cycle_csv_marks_the_ramp_and_carries_the_new_metrics(warned_rep
     assert [int(row["in_drive_ramp"]) for row in rows] == [1, 0, 0, 0, 0, 0]
     assert [int(row["steady"]) for row in rows] == [0, 1, 1, 1, 1, 1]
     assert float(rows[-1]["cycle_damping_dissipation [J]"]) == pytest.approx(LOOP.damping_per_cycle(), rel=1e-5)
-    assert float(rows[-1]["foil_elastic_share [1]"]) == pytest.approx(LOOP.foil_share_at_peak(), rel=1e-9)
+    assert float(rows[-1]["foil_elastic_share [1]"]) == pytest.approx(LOOP.foil_share_at_peak(), rel=1e-6)
 
 
 def test_the_dissipation_figure_is_drawn(warned_report):

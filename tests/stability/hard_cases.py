@@ -34,12 +34,11 @@ import xarray as xr
 
 from vppsim.analysis.loops import add_cycle_metrics
 from vppsim.engine import driver
-from vppsim.engine.backend import scene_geometry
+from vppsim.engine.backend import check_time_steps, scene_geometry
 from vppsim.engine.numba.backend import NumbaBackend
 from vppsim.engine.result import RunResult
 from vppsim.scene.build import build_protocol, build_scene
 from vppsim.scene.scene import ParticleKind, Scene
-from vppsim.scene.timestep import critical_time_step
 from vppsim.spec.load import dump_spec, load_spec, spec_hash
 from vppsim.spec.study import StudySpec
 from vppsim.store.dataset import result_to_dataset
@@ -264,10 +263,12 @@ class _ForkingRun:
             raise RuntimeError(f"the shared fill failed: {failure}")
 
     def scale_time_step(self, factor: float) -> None:
-        port = self.port
-        port.time_step *= factor
-        port.sim.params = port.sim.params._replace(time_step=port.time_step)
-        port.attrs["time_step"] = port.time_step
+        """The stages after the fill run with their time steps x ``factor`` (the driver gives the port each
+        stage's numerics when the stage begins)."""
+        for name, numerics in self.run.protocol["stage_numerics"].items():
+            if name != "fill":
+                numerics["time_step"] *= factor
+        self.port.attrs["time_step"] = self.run.protocol["stage_numerics"]["oscillate"]["time_step"]
 
     def finish(self) -> RunResult:
         completed, failure = self.run.run()
@@ -283,9 +284,16 @@ def case_spec(case: HardCase, *, reduced: bool = True, seed: int = 1, extra: tup
     overrides = (REDUCED if reduced else ()) + (ONE_THREAD, seed_override(seed)) + case_overrides + extra
     spec = load_spec(QUICK_STUDY, overrides)
     if case.time_step_fraction is not None:
-        critical = critical_time_step(build_scene(spec), spec.numerics)["critical"]
+        critical = stage_stability_limits(spec)[0]
         spec = load_spec(QUICK_STUDY, overrides + (f"numerics.time_step={case.time_step_fraction * critical!r}",))
     return spec
+
+
+def stage_stability_limits(spec: StudySpec) -> tuple[float, float]:
+    """(smallest, largest) stability limit [s] over the stages of ``spec``, each at its stage's masses."""
+    scene = build_scene(spec)
+    limits = [limit for _, limit in check_time_steps(scene, build_protocol(spec, scene)).values()]
+    return min(limits), max(limits)
 
 
 def fill_impact_overlap(scene: Scene, gravity: float) -> float:
@@ -293,7 +301,8 @@ def fill_impact_overlap(scene: Scene, gravity: float) -> float:
     created: two granules meeting head-on, each at the speed v = √(2 g Δz) of a fall from the highest seeded
     granule to the bottom plate, on an undamped linear contact. The smaller granule (radius r, mass m) against
     any partner or wall: k_n ≥ E r and m_eff ≤ m, so the overlap u = 2 v √(m_eff / k_n) ≤ 2 v √(m / (E r)).
-    0 without granules."""
+    The physical masses of ``scene`` give the bound at any mass scaling S of the fill: the physical weight
+    accelerates S m at g / S, so v² ∝ 1 / S and v² m S does not change. 0 without granules."""
     granule = scene.kind == ParticleKind.GRANULE
     if not granule.any():
         return 0.0

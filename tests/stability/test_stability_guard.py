@@ -16,11 +16,9 @@ from pathlib import Path
 import pytest
 import xarray as xr
 
-from vppsim.scene.build import build_scene
-from vppsim.scene.timestep import critical_time_step
 from vppsim.spec.load import load_spec
 from vppsim_tests_seeds import seed_override
-from vppsim_tests_stability_hard_cases import QUICK_STUDY, REDUCED
+from vppsim_tests_stability_hard_cases import QUICK_STUDY, REDUCED, stage_stability_limits
 
 pytestmark = pytest.mark.xdist_group("stability-guard")
 
@@ -45,8 +43,8 @@ def _vppsim(*arguments: str, cwd: Path) -> subprocess.CompletedProcess:
 
 
 def _unstable_overrides(scene_overrides: tuple[str, ...]) -> list[str]:
-    spec = load_spec(QUICK_STUDY, scene_overrides)
-    critical = critical_time_step(build_scene(spec), spec.numerics)["critical"]
+    """A time step UNSTABLE_FACTOR times the largest stability limit of the stages (each at its masses)."""
+    critical = stage_stability_limits(load_spec(QUICK_STUDY, scene_overrides))[1]
     return [*scene_overrides, f"numerics.time_step={UNSTABLE_FACTOR * critical!r}"]
 
 

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import xarray as xr
 
 from vppsim_tests_seeds import seed_override
@@ -84,10 +85,11 @@ def stored_steady_means(run: Path | str) -> dict[str, float]:
     """{metric of :data:`STORED_METRIC_UNITS`: mean over the cycles run.nc flags steady} as the run.nc of ``run`` (a
     run directory or its run.nc) stores them when the run finished — read with plain xarray, not through vppsim's
     readers, so the commands and the report can be checked against it. Without a steady state, the documented
-    stand-in: the last ``minimum_steady_cycles``."""
+    stand-in: the last ``minimum_steady_cycles`` after the drive's amplitude ramp."""
     path = Path(run)
     with xr.open_dataset(path / "run.nc" if path.is_dir() else path) as stored:
         steady = stored["steady"].values.astype(bool)
         if not steady.any():
-            steady[-int(stored["steady"].attrs["minimum_steady_cycles"]):] = True
+            after_ramp = np.flatnonzero(stored["in_drive_ramp"].values == 0)
+            steady[after_ramp[-int(stored["steady"].attrs["minimum_steady_cycles"]):]] = True
         return {name: float(stored[name].values[steady].mean()) for name in STORED_METRIC_UNITS}

@@ -100,6 +100,7 @@ def synthetic_run_result(
         "escaped_granules": np.zeros(time.size),
         "kinetic_energy": kinetic_energy,
         "elastic_energy": elastic_energy,
+        "link_elastic_energy": 0.8 * elastic_energy,  # the foil's share, as in the quick study at p = 0
         "friction_dissipation": friction_dissipation,
         "damping_dissipation": damping_dissipation,
         "gravity_work": gravity_work,

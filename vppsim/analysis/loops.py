@@ -23,8 +23,10 @@ dissipative loop runs clockwise in the (x, F) plane. Per cycle (SI units):
   ledger's cumulative contact-friction and local-damping dissipation;
 * ``damping_share``       local damping / (friction + local damping) over the cycle [1]: the part of the loop's
   dissipation that is numerical (Cundall's local damping) rather than the granules' friction;
-* ``foil_elastic_share``  link_elastic_energy / elastic_energy at the sample of the cycle's largest displacement
-  [1]: how much of the energy stored at the loop's tip sits in the foil's links rather than in the contacts;
+* ``foil_elastic_share``  the foil links' share of the energy the cycle's stroke stores [1]: the second
+  difference E(x_max) + E(x_min) − 2 E(x_0) of link_elastic_energy over that of elastic_energy, x_0 the cycle's
+  start (its upward zero crossing). For E = E₀ + F₀ x + ½ k x² it is k_links / k: the pre-stress a pressurised
+  foil holds (E₀, F₀) cancels, so it says how much of the loop's stiffness is the envelope's;
 * ``quasi_static_indicator``  max |F − F_fixed| / max |F| over the cycle [1] (F_fixed the damper's force on its
   fixed side).
 
@@ -85,8 +87,9 @@ CYCLE_VARIABLES: dict[str, tuple[str, str]] = {
     ),
     "foil_elastic_share": (
         "1",
-        "link_elastic_energy / elastic_energy at the sample of the cycle's largest displacement: the foil links' "
-        "part of the energy stored at the loop's tip; NaN without link_elastic_energy",
+        "the foil links' share of the energy the stroke stores: E(x_max) + E(x_min) - 2 E(x_0) of "
+        "link_elastic_energy over that of elastic_energy (x_0 the cycle's start), k_links / k for quadratic "
+        "energies; NaN without link_elastic_energy",
     ),
     "quasi_static_indicator": (
         "1",
@@ -320,15 +323,20 @@ def _foil_elastic_share(
     start: float,
     end: float,
 ) -> float:
-    """link_elastic_energy / elastic_energy at the sample of largest displacement in [start, end]; NaN without
-    either history, where link_elastic_energy is NaN (a run.nc of an older vppsim) or elastic_energy is not > 0."""
+    """The second difference E(x_max) + E(x_min) − 2 E(x_0) of link_elastic_energy over that of elastic_energy in
+    [start, end], x_0 at the first sample (the cycle's upward zero crossing); NaN without either history, where
+    link_elastic_energy is NaN (a run.nc of an older vppsim) or the stroke stores no energy."""
     if elastic_energy is None or link_elastic_energy is None:
         return math.nan
     inside = np.flatnonzero((time >= start) & (time <= end))
     if inside.size == 0:
         return math.nan
-    peak = inside[np.argmax(displacement[inside])]
-    total, in_links = float(elastic_energy[peak]), float(link_elastic_energy[peak])
+    peak, trough = inside[np.argmax(displacement[inside])], inside[np.argmin(displacement[inside])]
+
+    def stroke(energy: np.ndarray) -> float:
+        return float(energy[peak] + energy[trough] - 2.0 * energy[inside[0]])
+
+    total, in_links = stroke(elastic_energy), stroke(link_elastic_energy)
     return in_links / total if math.isfinite(in_links) and total > 0.0 else math.nan
 
 
@@ -729,10 +737,16 @@ def quasi_static_warnings(dataset: xr.Dataset) -> list[str]:
     if inertial_number > QUASI_STATIC_INERTIAL_NUMBER:
         scaling = float(dataset.attrs.get("granule_mass_scaling", math.nan))
         with_scaling = f" with the granules' mass scaling S_g = {scaling:g}" if math.isfinite(scaling) else ""
+        physical = float(dataset.attrs.get("physical_inertial_number", math.nan))
+        frequency = float(dataset.attrs.get("drive_frequency", math.nan))
+        slower = ""
+        if physical > QUASI_STATIC_INERTIAL_NUMBER and math.isfinite(frequency):
+            slower = (f"; even at physical masses (I = {physical:.3g}) it is quasi-static only at "
+                      f"{frequency * QUASI_STATIC_INERTIAL_NUMBER / physical:.3g} Hz or below")
         found.append(
             f"the drive is not quasi-static: its inertial number I = {inertial_number:.3g}{with_scaling} is above "
             f"{QUASI_STATIC_INERTIAL_NUMBER:g}, where a granular packing's friction starts to depend on the rate, "
-            "so the loop and E_d depend on the drive frequency; lower excitation.frequency or "
+            f"so the loop and E_d depend on the drive frequency{slower}; lower excitation.frequency or "
             "numerics.mass_scaling.granules"
         )
     metrics = stored_cycle_metrics(dataset)

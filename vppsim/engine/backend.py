@@ -16,7 +16,7 @@ import numpy as np
 from vppsim.engine.driver import SceneGeometry
 from vppsim.engine.result import RunResult
 from vppsim.errors import UserError
-from vppsim.scene.protocol import Protocol
+from vppsim.scene.protocol import Protocol, StageNumerics
 from vppsim.scene.scene import EffectSet, Scene, WallKind
 from vppsim.scene.timestep import critical_time_step
 
@@ -33,19 +33,35 @@ class TimeStepTooLarge(UserError):
     """The requested time step exceeds the stability limit and the user did not force it."""
 
 
-def choose_time_step(scene: Scene, protocol: Protocol) -> tuple[float, float]:
-    """(time step, stability limit) in s, the same for every backend; refuses a step above the limit unless
-    numerics.force_time_step."""
-    estimate = critical_time_step(scene, protocol.numerics)
-    step, limit = float(estimate["time_step"]), float(estimate["critical"])
-    if step > limit and not protocol.numerics.force_time_step:
-        raise TimeStepTooLarge(
-            f"the time step {step:.4g} s exceeds the stability limit {limit:.4g} s of this scene (P-wave and "
-            f"sqrt(m/k) estimates; the stiffest contact or link decides). Lower numerics.time_step or "
-            f"numerics.time_step_safety (<= 1), raise numerics.mass_scaling, or set numerics.force_time_step=true "
-            f"to run anyway (the runtime guard will stop a diverging run)."
-        )
-    return step, limit
+def first_numerics(protocol: Protocol) -> StageNumerics | None:
+    """The numerics of the first stage that integrates (the engine starts with them); None when none are set."""
+    for name in protocol.stages:
+        if name != "build" and (name != "fill" or protocol.fill is not None):
+            return protocol.numerics_of(name)
+    return None
+
+
+def check_time_steps(scene: Scene, protocol: Protocol) -> dict[str, tuple[float, float]]:
+    """{stage: (time step, stability limit)} in s of the fill, pressurise and oscillate stages, each at its
+    masses (the same for every backend); refuses a step above its limit unless numerics.force_time_step. A
+    protocol without stage numerics gets one entry, "all", from numerics.time_step or its safety factor."""
+    if not protocol.stage_numerics:
+        estimate = critical_time_step(scene, protocol.numerics)
+        steps = {"all": (float(estimate["time_step"]), float(estimate["critical"]))}
+    else:
+        steps = {}
+        for name, numerics in protocol.stage_numerics.items():
+            scaled = scene.scaled(numerics.granule_mass_scaling, numerics.foil_mass_scaling)
+            steps[name] = (float(numerics.time_step), float(critical_time_step(scaled)["critical"]))
+    for name, (step, limit) in steps.items():
+        if step > limit and not protocol.numerics.force_time_step:
+            raise TimeStepTooLarge(
+                f"the time step {step:.4g} s of the {name} stage exceeds the stability limit {limit:.4g} s of the "
+                f"scene at that stage's masses (P-wave and sqrt(m/k) estimates; the stiffest contact or link decides). Lower "
+                f"numerics.time_step or numerics.time_step_safety (<= 1), raise numerics.mass_scaling, or set "
+                f"numerics.force_time_step=true to run anyway (the runtime guard will stop a diverging run)."
+            )
+    return steps
 
 
 def scene_geometry(scene: Scene) -> SceneGeometry:

@@ -30,10 +30,12 @@ import numpy as np
 #: The stages every run knows, in their order and with their codes (the ``stage`` history of run.nc).
 BUILT_IN_STAGES = ("build", "fill", "pressurise", "oscillate")
 
-#: The energy ledger of every engine (J), in this order. Cumulative works and dissipations since t = 0.
+#: The energy ledger of every engine (J), in this order. Cumulative works and dissipations since t = 0;
+#: ``link_elastic_energy`` is the foil links' share of ``elastic_energy`` (the rest is in contacts and walls).
 LEDGER_NAMES = (
     "kinetic_energy",
     "elastic_energy",
+    "link_elastic_energy",
     "friction_dissipation",
     "damping_dissipation",
     "gravity_work",
@@ -80,6 +82,7 @@ class Loads:
     drive_amplitude: float = 0.0  # m
     drive_omega: float = 0.0  # rad/s
     drive_time_origin: float = 0.0  # s
+    drive_ramp_time: float = 0.0  # s over which the amplitude ramps in (drive_position)
     membrane_height: float = 0.0  # m, z of the one-way fill membrane
 
 
@@ -96,6 +99,17 @@ def ramp_pressure(start, rate, target, steps, time_step):
     elif rate < 0.0 and p < target:
         p = target
     return p
+
+
+def drive_position(phase, amplitude, omega, ramp_time):
+    """The driven bodies' offset [m] ``phase`` s after the drive began: A r(t) sin(ω t), the amplitude ramping
+    in as r = (1 − cos(π t / T_r)) / 2 over ``ramp_time`` T_r (then 1), so the drive starts at rest with zero
+    acceleration instead of a velocity jump of A ω. The one definition: the Numba loop compiles it, the Yade
+    script calls it."""
+    ramp = 1.0
+    if phase < ramp_time:
+        ramp = 0.5 * (1.0 - math.cos(math.pi * phase / ramp_time))
+    return amplitude * ramp * math.sin(omega * phase)
 
 
 @dataclasses.dataclass
@@ -180,7 +194,12 @@ class EnginePort:
     ``set_top_plate(on)``; ``end_fill()`` (remove the granules left above the membrane, take the tube and membrane away, put the top
     plate on; returns how many went); ``snapshot()`` (a dict of arrays, or None when unsupported);
     ``save(directory)`` / ``load(directory)`` of its whole state; ``particle_count()``, ``granule_count()``,
-    ``time_step`` [s].
+    ``time_step`` [s]; ``set_numerics(granule_mass_scaling, foil_mass_scaling, local_damping, time_step)``: the
+    stage's masses (physical × the class's factor, velocities kept, the kinetic-energy change booked so the
+    residual stays continuous), damping and step; the weight is the physical mass × ``gravity_z`` whatever the
+    factors; ``unbalanced_force()``: the mean resultant force (weight included) on the free bodies over the mean
+    interaction force (contacts, walls, links; 0 without interactions and resultant, inf with a resultant
+    and no interaction).
     """
 
 
@@ -277,20 +296,19 @@ class FillStage(Stage):
 
 
 def after_fill_effects(run, drive):
-    """The switches of every stage after the fill: gravity only when it stays on in the drive, acting on the
-    physical masses. Mass scaling S multiplies every mass (inertia); the weight stays the physical one, m g / S
-    on the scaled mass m. (The fill pours with weight and inertia scaled alike, which only sets how fast the
-    granules fall: the packing it leaves at rest does not remember the inertia it fell with.)"""
+    """The switches of every stage after the fill: gravity only when it stays on in the drive (acting on the
+    physical masses, as in every stage: mass scaling changes inertia only)."""
     protocol = run.protocol
     gravity = protocol["gravity_in_drive"] and protocol["gravity"] > 0 and run.port.scene_effects["gravity"]
     run.set_stage_effects(gravity=gravity, fill_membrane=False, fill_tube=False,
                           pressure=run.port.scene_effects["pressure"], drive=drive)
-    run.port.set_loads(gravity_z=-protocol["gravity"] / protocol.get("mass_scaling", 1.0) if gravity else 0.0)
+    run.port.set_loads(gravity_z=-protocol["gravity"] if gravity else 0.0)
 
 
 class PressuriseStage(Stage):
-    """Ramp the underpressure from 0 to its target, hold for the hold time, then on to equilibrium
-    (E_kin < ratio × E_elastic) or the hold's maximum time."""
+    """Ramp the underpressure from 0 to its target, hold for the hold time, then on to equilibrium (the
+    unbalanced force at most ``hold_unbalanced_force``, as Yade's ``unbalancedForce``) or the hold's maximum
+    time, which is a warning of the run."""
 
     name = "pressurise"
     phases = ("ramp", "hold", "hold_to_equilibrium")
@@ -327,18 +345,24 @@ class PressuriseStage(Stage):
             run.stage_state["held"] += elapsed
 
     def criterion(self, run, name):
-        ledger = run.port.ledger()
-        ratio = run.protocol["pressurise"]["hold_kinetic_energy_ratio"]
-        return ledger["kinetic_energy"] < ratio * max(ledger["elastic_energy"], 1e-300)
+        return run.port.unbalanced_force() <= run.protocol["pressurise"]["hold_unbalanced_force"]
 
     def end(self, run):
-        reached = "equilibrium reached" if self.criterion(run, "equilibrium") else (
-            "hold_max_time reached before equilibrium")
+        unbalanced = run.port.unbalanced_force()
+        limit = run.protocol["pressurise"]["hold_unbalanced_force"]
+        if unbalanced <= limit:
+            reached = f"equilibrium reached (unbalanced force {unbalanced:.3g} <= {limit:g})"
+        else:
+            reached = f"hold_max_time reached before equilibrium (unbalanced force {unbalanced:.3g} > {limit:g})"
+            run.warn(f"the hold timed out: after {run.stage_state['held']:.4g} s the unbalanced force is "
+                     f"{unbalanced:.3g} > loading.hold_unbalanced_force = {limit:g}; the drive started from a "
+                     f"state not at rest (raise loading.hold_max_time)")
         return f"p = {self._target(run):.6g} Pa, held {run.stage_state['held']:.4g} s; {reached}"
 
 
 class OscillateStage(Stage):
-    """x = A sin(2π f (t − t0)) of the driven rings and the top plate for the protocol's cycles."""
+    """x = A r(t) sin(2π f (t − t0)) of the driven rings and the top plate for the protocol's cycles, the
+    amplitude ramping in over the first ``ramp_cycles`` (:func:`drive_position`)."""
 
     name = "oscillate"
 
@@ -350,7 +374,8 @@ class OscillateStage(Stage):
         stage = run.protocol["oscillate"]
         after_fill_effects(run, drive=True)
         run.port.set_loads(drive_amplitude=stage["amplitude"], drive_omega=2.0 * math.pi * stage["frequency"],
-                           drive_time_origin=run.port.time)
+                           drive_time_origin=run.port.time,
+                           drive_ramp_time=stage.get("ramp_cycles", 0.0) / stage["frequency"])
         run.recorder.displacement_origin = run.port.top_plate_z()
         run.sample("oscillate")
 
@@ -405,6 +430,7 @@ class Recorder:
         self.snapshots = []  # dicts of arrays from the port
         self.displacement_origin = 0.0
         self.top_plate_on = False
+        self.warnings = []  # sentences: what the run must warn of
 
     def append(self, time_now, code, row):
         """Record one row; a second sample at the same instant (a stage boundary) replaces the first."""
@@ -426,7 +452,7 @@ class Recorder:
 
     def state(self):
         return {"stages": self.stages, "displacement_origin": self.displacement_origin,
-                "top_plate_on": self.top_plate_on, "snapshots": len(self.snapshots)}
+                "top_plate_on": self.top_plate_on, "snapshots": len(self.snapshots), "warnings": self.warnings}
 
     def save(self, directory):
         arrays = self.arrays()
@@ -444,6 +470,7 @@ class Recorder:
         self.stages = state["stages"]
         self.displacement_origin = state["displacement_origin"]
         self.top_plate_on = state["top_plate_on"]
+        self.warnings = list(state.get("warnings", []))
         self.snapshots = []
         for k in range(state["snapshots"]):
             prefix = f"snapshot{k}."
@@ -540,6 +567,18 @@ class ProtocolRun:
     def set_stage_effects(self, **flags):
         self.port.set_effects(**flags)
 
+    def warn(self, message):
+        """A warning of the run (run.log, run.nc); kept once."""
+        if message not in self.recorder.warnings:
+            self.recorder.warnings.append(message)
+
+    def apply_numerics(self, stage_name):
+        """Give the port the numerics of ``stage_name`` (protocol ``stage_numerics``; a registered stage runs
+        with the drive's); nothing when the protocol sets none."""
+        numerics = self.protocol.get("stage_numerics") or {}
+        if numerics:
+            self.port.set_numerics(**numerics.get(stage_name, numerics["oscillate"]))
+
     def sample(self, stage_name):
         """One row of every history now, filed under ``stage_name``."""
         port = self.port
@@ -595,6 +634,8 @@ class ProtocolRun:
                 self.progress.start_stage(stage.name, stage.total_time(self), "s")
             if not stage.phases:
                 self.sample(stage.name)
+            else:
+                self.apply_numerics(stage.name)
             stage.begin(self)
         self._wall_entered = self.clock()
         while self.phase_index < len(stage.phases):

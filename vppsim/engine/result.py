@@ -29,6 +29,7 @@ _UNITS_AND_LONG_NAMES: dict[str, tuple[str, str]] = {
     "escaped_granules": ("1", "granules outside the envelope"),
     "kinetic_energy": ("J", "kinetic energy of free bodies (translation and rotation)"),
     "elastic_energy": ("J", "elastic energy stored in contacts and foil links"),
+    "link_elastic_energy": ("J", "elastic energy stored in the foil links (part of elastic_energy)"),
     "friction_dissipation": ("J", "cumulative energy dissipated by contact friction"),
     "damping_dissipation": ("J", "cumulative energy dissipated by local damping"),
     "gravity_work": ("J", "cumulative work of gravity"),
@@ -42,7 +43,7 @@ _UNITS_AND_LONG_NAMES: dict[str, tuple[str, str]] = {
 HISTORY_VARIABLES: dict[str, tuple[str, str]] = {name: _UNITS_AND_LONG_NAMES[name] for name in HISTORY_NAMES}
 
 #: Histories that run.nc files of older vppsim versions lack (read back as NaN).
-LATER_HISTORIES: frozenset[str] = frozenset({"force_fixed"})
+LATER_HISTORIES: frozenset[str] = frozenset({"force_fixed", "link_elastic_energy"})
 
 
 @dataclasses.dataclass
@@ -95,11 +96,15 @@ class RunResult:
         *,
         stage_names: tuple[str, ...],
         snapshots: list[dict[str, Any]] = (),
+        warnings: list[str] = (),
         completed: bool,
         failure: str,
     ) -> RunResult:
         """The result of a run of :class:`vppsim.engine.driver.ProtocolRun`: its recorder's ``arrays()``, stage
-        records and snapshots (dicts), in whichever process the driver ran."""
+        records, snapshots (dicts) and warnings (the ``warnings`` attribute, one per line), in whichever process
+        the driver ran."""
+        if warnings:
+            attrs = {**attrs, "warnings": "\n".join(warnings)}
         return cls(
             time=np.asarray(arrays["time"], dtype=np.float64),
             series={name: np.asarray(arrays[name], dtype=np.float64) for name in HISTORY_NAMES},

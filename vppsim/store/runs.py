@@ -444,6 +444,8 @@ class RunWriter:
         self._write_snapshots(result, completed=bool(result.completed))
         write_netcdf_atomic(dataset, self.run_path)
         self.finished = True
+        for warning in str(dataset.attrs.get("warnings", "")).splitlines():
+            self.log(f"warning: {warning}")
         # the run ended (completed, or stopped by the guard, which a resumed run would only repeat)
         shutil.rmtree(self.restart_directory, ignore_errors=True)
         if result.completed:

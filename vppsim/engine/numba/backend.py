@@ -16,7 +16,9 @@ import numpy as np
 
 from vppsim.sources import engine_version
 from vppsim.engine import driver
-from vppsim.engine.backend import Capabilities, CheckpointSink, StageProgress, choose_time_step, scene_geometry
+from vppsim.engine.backend import (
+    Capabilities, CheckpointSink, StageProgress, check_time_steps, first_numerics, scene_geometry,
+)
 from vppsim.engine.numba.simulation import PARALLEL_THRESHOLD, Simulation, SimulationUnstable
 from vppsim.engine.result import RunResult
 from vppsim.scene.protocol import Protocol
@@ -77,29 +79,34 @@ class NumbaPort:
 
     def __init__(self, scene: Scene, protocol: Protocol, parallel_threshold: int = PARALLEL_THRESHOLD) -> None:
         numerics = protocol.numerics
-        self.time_step, self.time_step_limit = choose_time_step(scene, protocol)
+        steps = check_time_steps(scene, protocol)
+        drive_step, self.time_step_limit = steps.get("oscillate", steps.get("all"))
         self.scene = scene
         self.scene_effects = dataclasses.asdict(scene.effects)
+        start = first_numerics(protocol)
         self.sim = Simulation(
             scene,
-            time_step=self.time_step,
-            local_damping=numerics.local_damping,
+            time_step=drive_step if start is None else start.time_step,
+            local_damping=0.0,
             skin=numerics.neighbour_skin * float(scene.radii.min()),
             max_overlap_ratio=numerics.max_overlap_ratio,
             threads=numerics.threads,
             parallel_threshold=parallel_threshold,
         )
+        if start is not None:
+            self.set_numerics(**dataclasses.asdict(start))
         oscillate = protocol.oscillate
         self.attrs = {
             "backend": "numba",
             "engine_version": engine_version(),
             "numba_version": numba.__version__,
-            "time_step": self.time_step,
+            "time_step": drive_step,
             "time_step_limit": self.time_step_limit,
             "threads": self.sim.threads,
             "parallel_kernels": int(self.sim.parallel),
             "drive_frequency": oscillate.frequency,
             "drive_amplitude": oscillate.amplitude,
+            "drive_ramp_cycles": oscillate.ramp_cycles,
         }
         self._planes = {p.kind: i for i, p in enumerate(scene.planes)}
 
@@ -117,13 +124,17 @@ class NumbaPort:
                                     f"{run.resumed_from['time']:.6g} s)"
         return RunResult.from_driver(
             run.recorder.arrays(), run.recorder.stages, attrs, stage_names=driver.stage_names(),
-            snapshots=run.recorder.snapshots, completed=completed, failure=failure,
+            snapshots=run.recorder.snapshots, warnings=run.recorder.warnings, completed=completed, failure=failure,
         )
 
     # -- the port --------------------------------------------------------------------------------------
     @property
     def time(self) -> float:
         return self.sim.time
+
+    @property
+    def time_step(self) -> float:
+        return self.sim.time_step
 
     @property
     def steps(self) -> int:
@@ -146,7 +157,17 @@ class NumbaPort:
             setattr(self.sim.controls, name, value)
 
     def set_effects(self, **flags: bool) -> None:
-        self.sim.set_effects(dataclasses.replace(self.scene.effects, **flags))
+        damped = self.scene.effects.local_damping and self.sim.params.local_damping > 0.0
+        self.sim.set_effects(dataclasses.replace(self.scene.effects, **flags, local_damping=damped))
+
+    def set_numerics(self, granule_mass_scaling: float, foil_mass_scaling: float, local_damping: float,
+                     time_step: float) -> None:
+        self.sim.set_numerics(granule_mass_scaling, foil_mass_scaling, local_damping, time_step)
+        damped = self.scene.effects.local_damping and local_damping > 0.0
+        self.sim.set_effects(dataclasses.replace(self.sim.effects, local_damping=damped))
+
+    def unbalanced_force(self) -> float:
+        return self.sim.unbalanced_force()
 
     def set_top_plate(self, on: bool) -> None:
         if WallKind.TOP_PLATE in self._planes:

@@ -6,8 +6,10 @@ loop asks for it, checks the runtime guard, and evaluates the energy ledger with
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import math
 from collections import namedtuple
 import os
 
@@ -91,6 +93,27 @@ class Simulation:
         """Switch the compiled step (e.g. gravity only while filling); the state carries over unchanged."""
         self.effects = effects
 
+    def set_numerics(self, granule_mass_scaling: float, foil_mass_scaling: float, local_damping: float,
+                     time_step: float) -> None:
+        """Masses (and inertias) = the physical ones × the class's factor, Cundall's λ and the time step of the
+        next stage. Velocities are kept, so the kinetic energy changes with the masses; that change is booked in
+        the ledger (the residual stays continuous). The weight stays the physical mass × g."""
+        with self._booking_the_stored_energy_change():
+            b = self.bodies
+            factors = np.where(b.kind == ParticleKind.GRANULE, float(granule_mass_scaling), float(foil_mass_scaling))
+            b.mass[:] = b.physical_mass * factors
+            b.inertia[:] = 0.4 * b.mass * b.radius**2
+            b.weight_ratio[:] = 1.0 / factors
+            self.params = self.params._replace(time_step=float(time_step), local_damping=float(local_damping))
+
+    @contextlib.contextmanager
+    def _booking_the_stored_energy_change(self):
+        """Book what the block changes in the stored energy (masses, contacts or particles taken away) in the
+        energy offset, so the residual stays continuous across it."""
+        before = self.ledger().energy_residual
+        yield
+        self._energy_offset += self.ledger().energy_residual - before
+
     def set_wall_active(self, wall: int, active: bool) -> None:
         self.walls.active[wall] = 1 if active else 0
 
@@ -102,14 +125,13 @@ class Simulation:
 
         The elastic energy its contacts held leaves with it; it is booked so the energy residual stays continuous.
         """
-        before = self.ledger().energy_residual
-        w = self.walls
-        w.cylinder[0] = 0.0
-        for slots in (w.shear_force, w.contact_normal, w.force_on_particle):
-            slots[:, -1] = 0.0
-        w.penetration[:, -1] = -1.0
-        w.elastic_energy[:, -1] = 0.0
-        self._energy_offset += self.ledger().energy_residual - before
+        with self._booking_the_stored_energy_change():
+            w = self.walls
+            w.cylinder[0] = 0.0
+            for slots in (w.shear_force, w.contact_normal, w.force_on_particle):
+                slots[:, -1] = 0.0
+            w.penetration[:, -1] = -1.0
+            w.elastic_energy[:, -1] = 0.0
 
     # -- restart -------------------------------------------------------------------------------------
     _STATE_TUPLES = ("bodies", "materials", "pairs", "links", "centres", "walls")
@@ -238,13 +260,14 @@ class Simulation:
         w_sq = np.einsum("ij,ij->i", b.angular_velocity[free], b.angular_velocity[free])
         return float(0.5 * np.dot(b.mass[free], v_sq) + 0.5 * np.dot(b.inertia[free], w_sq))
 
+    def link_elastic_energy(self) -> float:
+        """Energy stored in the foil links (J), as evaluated in the last step."""
+        return float(self.links.elastic_energy.sum()) if self.effects.foil_links else 0.0
+
     def elastic_energy(self) -> float:
         """Energy stored in contacts, wall contacts and links (J), as evaluated in the last step."""
         total = float(self.pairs.elastic_energy.sum()) if self.effects.granular_contact else 0.0
-        total += float(self.walls.elastic_energy.sum())
-        if self.effects.foil_links:
-            total += float(self.links.elastic_energy.sum())
-        return total
+        return total + float(self.walls.elastic_energy.sum()) + self.link_elastic_energy()
 
     def _stored_energy(self) -> float:
         return self.kinetic_energy() + self.elastic_energy()
@@ -261,7 +284,8 @@ class Simulation:
         elastic = self.elastic_energy()
         residual = gravity + pressure + drive - (kinetic + elastic + self._energy_offset) - friction - damping
         return Ledger(
-            kinetic_energy=kinetic, elastic_energy=elastic, friction_dissipation=friction, damping_dissipation=damping,
+            kinetic_energy=kinetic, elastic_energy=elastic, link_elastic_energy=self.link_elastic_energy(),
+            friction_dissipation=friction, damping_dissipation=damping,
             gravity_work=gravity, pressure_work=pressure, drive_work=drive, energy_residual=residual,
         )
 
@@ -276,27 +300,26 @@ class Simulation:
             return 0
         if self.scene.lattice is not None and remove[: self.scene.n_foil].any():
             raise ValueError("only granules can be removed; the foil lattice indices must stay valid")
-        before = self.ledger().energy_residual
-        keep = ~remove
-        b = self.bodies
-        for name in ("friction_dissipation", "damping_dissipation", "drive_work", "pressure_work", "gravity_work"):
-            self._removed[name] += float(getattr(b, name)[remove].sum())
-        self.bodies = engine_state.Bodies(*(np.ascontiguousarray(field[keep]) for field in b))
-        w = self.walls
-        self.walls = w._replace(
-            **{
-                name: np.ascontiguousarray(getattr(w, name)[keep])
-                for name in ("shear_force", "contact_normal", "force_on_particle", "penetration", "elastic_energy")
-            }
-        )
-        n = int(keep.sum())
-        self.links = self.links._replace(
-            by_particle_start=np.ascontiguousarray(self.links.by_particle_start[: n + 1]),
-            partners=np.ascontiguousarray(self.links.partners[keep]),
-        )
-        self.pairs = empty_pairs(n)
-        self._needs_rebuild = True
-        self._energy_offset += self.ledger().energy_residual - before
+        with self._booking_the_stored_energy_change():
+            keep = ~remove
+            b = self.bodies
+            for name in ("friction_dissipation", "damping_dissipation", "drive_work", "pressure_work", "gravity_work"):
+                self._removed[name] += float(getattr(b, name)[remove].sum())
+            self.bodies = engine_state.Bodies(*(np.ascontiguousarray(field[keep]) for field in b))
+            w = self.walls
+            self.walls = w._replace(
+                **{
+                    name: np.ascontiguousarray(getattr(w, name)[keep])
+                    for name in ("shear_force", "contact_normal", "force_on_particle", "penetration", "elastic_energy")
+                }
+            )
+            n = int(keep.sum())
+            self.links = self.links._replace(
+                by_particle_start=np.ascontiguousarray(self.links.by_particle_start[: n + 1]),
+                partners=np.ascontiguousarray(self.links.partners[keep]),
+            )
+            self.pairs = empty_pairs(n)
+            self._needs_rebuild = True
         return int(remove.sum())
 
     def contact_count(self) -> int:
@@ -330,6 +353,26 @@ class Simulation:
         fixed_walls = np.flatnonzero((w.motion == Motion.FIXED) & (w.active == 1))
         on_walls = -float(w.force_on_particle[:, fixed_walls, 2].sum()) - float(w.force_on_particle[:, -1, 2].sum())
         return on_fixed_particles + on_walls
+
+    def unbalanced_force(self) -> float:
+        """Mean resultant force on the free bodies (interactions, pressure and physical weight) over the mean
+        interaction force (touching pairs, links, wall contacts), as of the last step; Yade's unbalancedForce.
+        0 with neither; inf with a resultant and no interaction."""
+        b = self.bodies
+        free = self.free_mask()
+        resultant = b.force[free].copy()
+        if self.effects.gravity:
+            resultant[:, 2] += self.controls.gravity_z * b.physical_mass[free]
+        mean_resultant = float(np.linalg.norm(resultant, axis=1).mean()) if free.any() else 0.0
+        magnitudes = [np.linalg.norm(self.walls.force_on_particle[self.walls.penetration > 0.0], axis=1)]
+        if self.effects.granular_contact and self.pairs.other.shape[0]:
+            magnitudes.append(np.linalg.norm(self.pairs.force_on_owner[self.pairs.penetration > 0.0], axis=1))
+        if self.effects.foil_links:
+            magnitudes.append(np.linalg.norm(self.links.force_on_first, axis=1))
+        magnitudes = np.concatenate(magnitudes)
+        if magnitudes.size == 0 or not magnitudes.any():
+            return 0.0 if mean_resultant == 0.0 else math.inf
+        return mean_resultant / float(magnitudes.mean())
 
     def granule_indices(self) -> np.ndarray:
         return np.flatnonzero(self.bodies.kind == ParticleKind.GRANULE)

@@ -27,8 +27,10 @@ class Bodies(NamedTuple):
     force: np.ndarray  # (N, 3) N, all interaction forces of the last step (gravity excluded)
     torque: np.ndarray  # (N, 3) N m
     radius: np.ndarray  # (N,) m
-    mass: np.ndarray  # (N,) kg
-    inertia: np.ndarray  # (N,) kg m^2
+    mass: np.ndarray  # (N,) kg, what the integrator sees (the physical mass x the stage's mass scaling)
+    inertia: np.ndarray  # (N,) kg m^2, likewise
+    physical_mass: np.ndarray  # (N,) kg
+    weight_ratio: np.ndarray  # (N,) physical_mass / mass: gravity acts on the physical mass
     material: np.ndarray  # (N,) int32
     motion: np.ndarray  # (N,) int8, Motion
     kind: np.ndarray  # (N,) int8, ParticleKind
@@ -150,6 +152,8 @@ def make_bodies(scene: Scene) -> Bodies:
         radius=np.ascontiguousarray(scene.radii, dtype=np.float64).copy(),
         mass=np.ascontiguousarray(scene.masses, dtype=np.float64).copy(),
         inertia=np.ascontiguousarray(scene.moments_of_inertia, dtype=np.float64),
+        physical_mass=np.ascontiguousarray(scene.masses, dtype=np.float64).copy(),
+        weight_ratio=np.ones(n),
         material=np.ascontiguousarray(scene.material, dtype=np.int32).copy(),
         motion=np.ascontiguousarray(scene.motion, dtype=np.int8).copy(),
         kind=np.ascontiguousarray(scene.kind, dtype=np.int8).copy(),

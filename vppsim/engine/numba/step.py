@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 import types
 
 import numba
@@ -59,9 +58,10 @@ def build_advance(effects: EffectSet, parallel: bool = True):
             parallel=parallel,
         ),
         "ramp_pressure": numba.njit(cache=True)(driver.ramp_pressure),
+        "drive_position": numba.njit(cache=True)(driver.drive_position),
     }
 
-    # pair_forces, link_forces, pressure_forces, advance_bodies and ramp_pressure below are the ``kernels``, given to the loop
+    # pair_forces, link_forces, pressure_forces, advance_bodies, ramp_pressure and drive_position below are the ``kernels``, given to the loop
     # as its globals once it is defined (see the end of this function)
     def advance(bodies, materials, pairs, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
         dt = params.time_step
@@ -78,12 +78,14 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                 pressure_forces(bodies, centres, p)
             drive_velocity = 0.0
             if DRIVE:
+                amplitude = controls.drive_amplitude
                 omega = controls.drive_omega
+                ramp = controls.drive_ramp_time
                 phase = t - controls.drive_time_origin
-                # exact path increment: the driven bodies land on A sin(omega t) every step
+                # exact path increment: the driven bodies land on the drive's path every step
                 drive_velocity = (
-                    controls.drive_amplitude * (math.sin(omega * (phase + dt)) - math.sin(omega * phase)) / dt
-                )
+                    drive_position(phase + dt, amplitude, omega, ramp) - drive_position(phase, amplitude, omega, ramp)
+                ) / dt
             shift_sq, wall_overlap = advance_bodies(
                 bodies, materials, pairs, links, centres, walls, params,
                 controls.gravity_z, drive_velocity, controls.membrane_height,

@@ -70,6 +70,7 @@ def make_body_kernel(
         radius = bodies.radius
         mass = bodies.mass
         inertia = bodies.inertia
+        weight_ratio = bodies.weight_ratio
         material = bodies.material
         motion = bodies.motion
         kind = bodies.kind
@@ -310,7 +311,7 @@ def make_body_kernel(
                 ay = fy * inv_m
                 az = fz * inv_m
                 if GRAVITY:
-                    az += gravity_z
+                    az += gravity_z * weight_ratio[a]  # the weight is the physical mass x g
                 vx0 = velocity[a, 0]
                 vy0 = velocity[a, 1]
                 vz0 = velocity[a, 2]
@@ -339,7 +340,7 @@ def make_body_kernel(
                 position[a, 1] += dys
                 position[a, 2] += dzs
                 if GRAVITY:
-                    gravity_work[a] += mass[a] * gravity_z * dzs
+                    gravity_work[a] += mass[a] * weight_ratio[a] * gravity_z * dzs
                 if PRESSURE:
                     pressure_work[a] += pfx * dxs + pfy * dys + pfz * dzs
                 inv_i = 1.0 / inertia[a]
