@@ -32,19 +32,23 @@ def test_known_values_are_recovered_within_10_percent_or_the_stated_noise_spread
         "--results", str(fit_results_root), "--out", str(out),
     )
     summary = json.loads((out / "calibration.json").read_text())
-    # The noise floor is measured (three other packings than the measured loop's), not assumed.
+    # The noise floor is measured (three other packings than the measured loop's), not assumed, at the study's
+    # values and at the best trial's.
     assert len(summary["noise_distances"]) == 3 and summary["noise_floor"] > 0
+    assert len(summary["best_seed_distances"]) == 3 and summary["packing_distance"] > 0
+    assert summary["spread_threshold"] >= summary["best_objective"] + summary["packing_distance"]
+    identified = []
     for fit in summary["fits"]:
         true, (low, high) = TRUE_VALUES[fit["field"]], SEARCH_RANGES[fit["field"]]
-        # Within 10 % of the truth, or — where the noise floor allows no more — the truth inside the spread of the
-        # trials the noise cannot tell from the best.
-        accepted_low = min(fit["spread_low"], true * (1 - RECOVERY_TOLERANCE))
-        accepted_high = max(fit["spread_high"], true * (1 + RECOVERY_TOLERANCE))
+        # Within 10 % of the truth, or — where the noise allows no more — the truth inside the spread of the trials
+        # the noise cannot tell from the best.
         within_tolerance = abs(fit["best"] - true) <= RECOVERY_TOLERANCE * true
         assert within_tolerance or fit["spread_low"] <= true <= fit["spread_high"], fit
-        assert accepted_low <= fit["best"] <= accepted_high
-        # ... and that spread must still identify something: it leaves out part of the search range.
-        assert accepted_high - accepted_low < 0.75 * (high - low), fit
+        accepted_low = min(fit["spread_low"], true * (1 - RECOVERY_TOLERANCE))
+        accepted_high = max(fit["spread_high"], true * (1 + RECOVERY_TOLERANCE))
+        identified.append(accepted_high - accepted_low < 0.75 * (high - low))
+    # ... and the loop identifies something: not every accepted interval spans (nearly) its whole search range.
+    assert any(identified), summary["fits"]
     # The best study is a study file `vppsim run` loads, with the fitted values.
     best = load_spec(out / "best.yaml")
     for fit in summary["fits"]:

@@ -30,7 +30,8 @@ def test_dask_and_local_processes_give_the_same_best_trial(measured_loop, tmp_pa
                       executor=ExecutorChoice(workers=2))
     dask = calibrate(settings, tmp_path / "dask", results_root=tmp_path / "dask-runs",
                      executor=ExecutorChoice(workers=2, local_cluster=True))
-    assert dask.runs_run == local.runs_run and dask.runs_reused == local.runs_reused == 0
+    # Every run ran in each (reused only within a calibration: the best trial's own run among its noise seeds).
+    assert dask.runs_run == local.runs_run > 0 and dask.runs_reused == local.runs_reused
     assert dask.best_trial == local.best_trial
     assert [fit.best for fit in dask.fits] == [fit.best for fit in local.fits]
     assert dask.best_value == local.best_value

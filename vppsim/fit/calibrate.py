@@ -14,10 +14,16 @@ run at ``noise_seeds`` seeds, each seed's loop compared with the measured one; t
 deviation of those distances. A trial runs one seed first; when that puts it within ``noise_multiple`` floors of
 the best trial so far it runs ``max_seeds`` - 1 more seeds, and its value is the distance of the seeds' mean loop.
 
-**Spread.** The fitted values are the best trial's; their spread is the range of each parameter over the
-completed trials whose objective lies within ``noise_multiple`` noise floors of the best: trials the noise cannot
-tell from the best. With fewer than :data:`MINIMUM_SPREAD_TRIALS` such trials the spread is flagged unresolved
-(the budget did not sample the neighbourhood), never reported as a precision it does not have.
+**Spread.** The fitted values are the best trial's. Once the trials are done, the best parameters run at the
+``noise_seeds`` seeds (its own runs reused). Two things limit what the best can be told from: the best trial's
+objective is the lowest of many noisy draws (the seeds' objectives scatter around their mean), and the measured
+loop is one packing, which differs from another packing at the same parameters by the *packing distance* (the
+mean distance between two of the best parameters' seed loops, each taken once as the reference). The *spread
+threshold* is the larger of the best objective plus the packing distance and the seeds' mean objective plus
+``noise_multiple`` standard deviations; a trial below it cannot be told from the best, and the spread of each
+parameter is its range over those trials.
+With fewer than :data:`MINIMUM_SPREAD_TRIALS` such trials the spread is flagged unresolved (the budget did not
+sample the neighbourhood), never reported as a precision it does not have.
 """
 
 from __future__ import annotations
@@ -70,7 +76,7 @@ measurement's own precision, and a value that runs of the same drive share (a fr
 give every run a run-id of its own)."""
 
 MINIMUM_SPREAD_TRIALS = 3
-"""Fewer completed trials than this within the noise margin of the best: the spread is not resolved."""
+"""Fewer completed trials than this below the spread threshold: the spread is not resolved."""
 
 #: The fields the measured loop sets; a calibration does not fit them.
 EXCITATION_FIELDS = ("excitation.amplitude", "excitation.frequency")
@@ -89,7 +95,8 @@ class CalibrationSettings:
     ``study_path`` and ``overrides``: the base study; ``measured_path``: the measured loop (CSV); ``parameters``:
     the fitted ranges; ``budget``: trials in all (resumed ones included); ``sampler``: 'tpe' or 'cmaes', seeded
     with ``sampler_seed``; ``noise_seeds``: seeds of the noise floor measurement (>= 2); ``max_seeds``: the most
-    seeds a trial averages; ``noise_multiple``: the margin, in noise floors, within which trials count as equal.
+    seeds a trial averages; ``noise_multiple``: the margins, in noise floors (standard deviations), of the search
+    and of the spread.
     """
 
     study_path: Path
@@ -121,7 +128,7 @@ class CalibrationSettings:
 @dataclasses.dataclass(frozen=True)
 class ParameterFit:
     """One fitted field: the ``best`` value, the ``spread_low``..``spread_high`` range over the trials within the
-    noise margin, and whether that spread is ``resolved`` (enough such trials)."""
+    spread threshold, and whether that spread is ``resolved`` (enough such trials)."""
 
     field: str
     best: float
@@ -133,8 +140,9 @@ class ParameterFit:
 @dataclasses.dataclass
 class CalibrationResult:
     """A calibration's outcome: the fits, the best trial's number, value and mean loop, the measured loop, the
-    noise floor (standard deviation of the one-seed objective) and its seeds' distances, every trial as a row, the
-    runs' cost, and the files written."""
+    noise floor (standard deviation of the one-seed objective) and its seeds' distances with the search's margin,
+    the best parameters' objectives at the noise seeds and the spread threshold they give, every trial as a row,
+    the runs' cost, and the files written."""
 
     settings: CalibrationSettings
     fits: list[ParameterFit]
@@ -148,6 +156,9 @@ class CalibrationResult:
     noise_distances: list[float]
     noise_energy_spread: float
     margin: float
+    best_seed_distances: list[float]
+    packing_distance: float
+    spread_threshold: float
     trials: list[dict[str, Any]]
     importances: dict[str, float]
     importance_note: str
@@ -334,6 +345,22 @@ class _Calibration:
         self.study.set_user_attr("noise_distances", distances)
         return floor, distances, spread
 
+    def seed_shapes(self, values: tuple[tuple[str, float], ...]) -> list[LoopShape]:
+        """The loops of ``values`` at each of the noise seeds (finished runs reused from the run store)."""
+        base_seed = self.variants.base_spec.numerics.seed
+        seeds = range(base_seed, base_seed + self.settings.noise_seeds)
+        shapes = []
+        for run in self.variants.run([Variant(values, seed) for seed in seeds], self.executor):
+            self.runs_reused += run.reused
+            self.runs_run += not run.reused
+            if not run.completed:
+                raise CalibrationError(
+                    f"the best parameters ({_label(values)}) failed at seed {run.variant.seed}: {run.failure}. "
+                    "Narrow the ranges to where the study runs."
+                )
+            shapes.append(run_loop_shape(run.directory, self.measured.grid))
+        return shapes
+
     def run_trials(self, trials: Sequence[Any], margin: float) -> None:
         """Evaluate ``trials`` (Optuna trials, asked or left running) and tell the study their values in order."""
         import optuna
@@ -406,9 +433,9 @@ def _open_study(settings: CalibrationSettings, out_dir: Path, batch: int):
     return study
 
 
-def _spreads(trials: list[Any], parameters: Sequence[ParameterRange], best_value: float, margin: float):
-    """(low, high, resolved) of each parameter over the ``trials`` within ``margin`` of the best value."""
-    within = [trial for trial in trials if trial.value <= best_value + margin]
+def _spreads(trials: list[Any], parameters: Sequence[ParameterRange], threshold: float):
+    """(low, high, resolved) of each parameter over the ``trials`` whose objective is at most ``threshold``."""
+    within = [trial for trial in trials if trial.value <= threshold]
     resolved = len(within) >= MINIMUM_SPREAD_TRIALS
     return [
         (min(t.params[p.field] for t in within), max(t.params[p.field] for t in within), resolved) for p in parameters
@@ -441,7 +468,7 @@ def best_study_text(variants: StudyVariants, values: Sequence[tuple[str, float]]
     return header + dump_spec(spec)
 
 
-def _trial_rows(study, parameters: Sequence[ParameterRange], best_value: float, margin: float) -> list[dict[str, Any]]:
+def _trial_rows(study, parameters: Sequence[ParameterRange], threshold: float) -> list[dict[str, Any]]:
     rows = []
     for trial in study.trials:
         metrics = trial.user_attrs.get("metrics", {})
@@ -453,7 +480,7 @@ def _trial_rows(study, parameters: Sequence[ParameterRange], best_value: float, 
         row |= {name: metrics.get(name, math.nan) for name in ("loop_area", "peak_force", "secant_stiffness",
                                                                 "loss_factor")}
         row["seeds"] = " ".join(str(seed) for seed in trial.user_attrs.get("seeds", []))
-        row["within_noise_of_best"] = bool(math.isfinite(value) and value <= best_value + margin)
+        row["within_noise_of_best"] = bool(math.isfinite(value) and value <= threshold)
         row["failure"] = trial.user_attrs.get("failure", "")
         row["runs"] = " ".join(trial.user_attrs.get("runs", []))
         rows.append(row)
@@ -512,34 +539,57 @@ def calibrate(
             while len(study.trials) < settings.budget:
                 count = min(batch, settings.budget - len(study.trials))
                 calibration.run_trials([study.ask(distributions) for _ in range(count)], margin)
-        return _finish(settings, out_dir, variants, calibration, floor, noise_distances, energy_spread, margin, started)
+            best_seed_distances, packing_distance = _best_seed_statistics(calibration, out_dir)
+        return _finish(settings, out_dir, variants, calibration, floor, noise_distances, energy_spread, margin,
+                       best_seed_distances, packing_distance, started)
 
 
-def _finish(settings, out_dir, variants, calibration, floor, noise_distances, energy_spread, margin, started):
+def _completed_trials(study, out_dir: Path) -> list[Any]:
     import optuna
 
-    study = calibration.study
     complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     if not complete:
         raise CalibrationError(
             f"no trial of the calibration in {out_dir} completed (see the failures in {out_dir / TRIALS_FILE}); "
             "check the ranges against the study (vppsim validate), or raise --budget."
         )
+    return complete
+
+
+def _best_seed_statistics(calibration: _Calibration, out_dir: Path) -> tuple[list[float], float]:
+    """(the best parameters' objectives at the noise seeds, the packing distance between their seeds' loops); see
+    the module docstring, "Spread"."""
+    _completed_trials(calibration.study, out_dir)
+    best = calibration.study.best_trial
+    values = tuple((p.field, float(best.params[p.field])) for p in calibration.settings.parameters)
+    calibration.report(f"best trial {best.number} at the {calibration.settings.noise_seeds} noise seeds")
+    shapes = calibration.seed_shapes(values)
+    packing = [loop_distance(first, second).total for first in shapes for second in shapes if first is not second]
+    return [loop_distance(shape, calibration.measured).total for shape in shapes], float(np.mean(packing))
+
+
+def _finish(settings, out_dir, variants, calibration, floor, noise_distances, energy_spread, margin,
+            best_seed_distances, packing_distance, started):
+    study = calibration.study
+    complete = _completed_trials(study, out_dir)
     best = study.best_trial
     values = tuple((p.field, float(best.params[p.field])) for p in settings.parameters)
-    spreads = _spreads(complete, settings.parameters, best.value, margin)
+    scatter = float(np.mean(best_seed_distances) + settings.noise_multiple * np.std(best_seed_distances, ddof=1))
+    threshold = max(scatter, float(best.value) + packing_distance)
+    spreads = _spreads(complete, settings.parameters, threshold)
     fits = [ParameterFit(p.field, value, low, high, resolved)
             for p, (_, value), (low, high, resolved) in zip(settings.parameters, values, spreads)]
     best_runs = [Path(path) for path in best.user_attrs["runs"]]
     best_shape = mean_shape([run_loop_shape(path, calibration.measured.grid) for path in best_runs])
     importances, importance_note = _importances(study) if len(settings.parameters) > 1 else ({}, "one parameter")
-    rows = _trial_rows(study, settings.parameters, best.value, margin)
+    rows = _trial_rows(study, settings.parameters, threshold)
     all_runs = sorted({Path(path) for trial in complete for path in trial.user_attrs.get("runs", [])})
     result = CalibrationResult(
         settings=settings, fits=fits, best_trial=best.number, best_value=float(best.value),
         best_terms=dict(best.user_attrs["terms"]), best_shape=best_shape, best_runs=best_runs,
         measured=calibration.measured, noise_floor=floor, noise_distances=list(noise_distances),
-        noise_energy_spread=energy_spread, margin=margin, trials=rows, importances=importances,
+        noise_energy_spread=energy_spread, margin=margin, best_seed_distances=list(best_seed_distances),
+        packing_distance=packing_distance, spread_threshold=threshold, trials=rows, importances=importances,
         importance_note=importance_note, runs_run=calibration.runs_run, runs_reused=calibration.runs_reused,
         run_wall_time=recorded_wall_time(all_runs), wall_time=time.perf_counter() - started,
     )
@@ -572,6 +622,9 @@ def summary_document(result: CalibrationResult) -> dict[str, Any]:
         "noise_distances": result.noise_distances,
         "noise_energy_spread": result.noise_energy_spread,
         "margin": result.margin,
+        "best_seed_distances": result.best_seed_distances,
+        "packing_distance": result.packing_distance,
+        "spread_threshold": result.spread_threshold,
         "trials": len(result.trials),
         "completed_trials": sum(row["state"] == "COMPLETE" for row in result.trials),
         "importances": result.importances,

@@ -123,8 +123,8 @@ def calibrate(
         settings, out_dir, results_root=results, executor=_executor(workers, cluster, scheduler),
         report=lambda line: typer.echo(line, err=True),
     )
-    typer.echo(f"best trial {result.best_trial}: objective {result.best_value:.4g} "
-               f"(noise floor {result.noise_floor:.3g}, margin {result.margin:.3g})")
+    typer.echo(f"best trial {result.best_trial}: objective {result.best_value:.4g} (noise floor "
+               f"{result.noise_floor:.3g}; trials up to {result.spread_threshold:.3g} are not told from it)")
     for fit in result.fits:
         note = "" if fit.resolved else "  (spread not resolved: too few trials within the margin)"
         typer.echo(f"  {fit.field} = {fit.best:.5g}  spread {fit.spread_low:.5g} .. {fit.spread_high:.5g}{note}")

@@ -70,8 +70,8 @@ def objective_history(result: CalibrationResult) -> Figure:
     values = np.array([row["objective"] for row in rows])
     axes.plot(numbers, values, "o", color="tab:blue", label="trial")
     axes.step(numbers, np.minimum.accumulate(values), where="post", color="tab:red", label="best so far")
-    axes.axhspan(result.best_value, result.best_value + result.margin, color="tab:red", alpha=0.15,
-                 label=f"within {result.settings.noise_multiple:g} noise floors of the best")
+    axes.axhspan(result.best_value, result.spread_threshold, color="tab:red", alpha=0.15,
+                 label="not told from the best by the noise")
     axes.set_xlabel("trial")
     axes.set_ylabel("objective (loop distance)")
     axes.legend()
@@ -126,15 +126,19 @@ def _calibration_tables(result: CalibrationResult) -> list[str]:
     return [
         "<h2>Fitted values</h2>",
         f"<p>Best trial {result.best_trial} of {len(result.trials)}: objective {result.best_value:.4g} ({terms}). "
-        f"Spread: the range over the {within} completed trial(s) within {result.settings.noise_multiple:g} noise "
-        f"floors ({result.margin:.3g}) of the best.</p>",
+        f"Spread: the range over the {within} completed trial(s) with an objective of at most "
+        f"{result.spread_threshold:.3g}, the larger of the best plus the packing distance "
+        f"{result.packing_distance:.3g} (between the best parameters' seed loops) and the mean of their objectives "
+        f"at the noise seeds ({', '.join(f'{d:.3g}' for d in result.best_seed_distances)}) plus "
+        f"{result.settings.noise_multiple:g} standard deviations.</p>",
         "<table><thead><tr><th>field</th><th>best</th><th>spread</th><th>resolved</th></tr></thead>"
         f"<tbody>{fits}</tbody></table>",
         "<h2>Noise floor</h2>",
         f"<p>The study's own values at {len(result.noise_distances)} seeds give objectives "
         f"{', '.join(f'{d:.3g}' for d in result.noise_distances)}: a noise floor (standard deviation) of "
         f"{result.noise_floor:.3g}; their E<sub>d</sub> (loop area) spreads by {result.noise_energy_spread:.1%} "
-        "((max − min)/mean). Objectives closer than the margin are not told apart.</p>",
+        f"((max − min)/mean). While searching, a trial within {result.settings.noise_multiple:g} floors "
+        f"({result.margin:.3g}) of the best so far runs more seeds.</p>",
         "<h2>Measured and best loop</h2>",
         f"<table><thead><tr><th>metric</th><th>measured</th><th>best trial</th></tr></thead><tbody>{metrics}</tbody>"
         "</table>",
