@@ -1,10 +1,10 @@
 # yaml-language-server: $schema=vppsim.schema.json
 #
-# A reduced damper that runs the whole protocol (fill, pressurise, 5 drive cycles) in about a minute on two
-# cores: a smaller, coarser envelope (n_kfc = 47, n_kfh = 25: about 800 foil spheres) and the paper's
+# A reduced damper that runs the whole protocol (fill, pressurise, 5 drive cycles) in about two minutes on one
+# core: a smaller, coarser envelope (n_kfc = 47, n_kfh = 25: about 800 foil spheres) and the paper's
 # granules (a few hundred). Everything not written here is Table 1 / the defaults (see paper_table1.yaml).
 name: quick
-description: Reduced scene for smoke runs and tests, the whole protocol in about a minute.
+description: Reduced scene for smoke runs and tests, the whole protocol in about two minutes.
 
 geometry:
   envelope_radius: 0.006       # [m]. Paper: 0.01

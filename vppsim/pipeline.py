@@ -44,7 +44,8 @@ def _with_cycle_metrics(dataset: xr.Dataset) -> xr.Dataset:
 
 def numerics_attributes(spec: StudySpec, protocol: Protocol) -> dict[str, float]:
     """Run attributes of the stages' numerics: the mass scaling per class of the drive and the fill, the local
-    damping per stage, the fill's time step [s] and the drive's inertial number at S_g (and at S = 1)."""
+    damping per stage, the fill's time step [s] and the drive's inertial number at S_g (and at S = 1). (The ports
+    set the drive's own attributes: frequency, amplitude, ramp cycles.)"""
     fill, drive = protocol.numerics_of("fill"), protocol.numerics_of("oscillate")
     return {
         "granule_mass_scaling": drive.granule_mass_scaling,
@@ -56,7 +57,6 @@ def numerics_attributes(spec: StudySpec, protocol: Protocol) -> dict[str, float]
            for name in ("fill", "pressurise", "oscillate")},
         "inertial_number": inertial_number(spec, drive.granule_mass_scaling),
         "physical_inertial_number": inertial_number(spec),
-        "drive_ramp_cycles": protocol.oscillate.ramp_cycles,
     }
 
 

@@ -5,8 +5,9 @@ Why an ensemble, and not the 1 % of the single-contact, fill-tube and foil-infla
 in, and a granular pour is chaotic. The two backends sum the same forces in a different order, so their rounding
 differs in the last bit from the first collision on; the difference grows exponentially through the fill, and
 afterwards the backends hold two different packings of the same granules, as two placement seeds of one backend
-do. Their loops can agree only as well as two seeds agree. Measured on the reduced scene (Numba, seeds 1-5,
-steady cycles 2-4 of 4), relative standard deviation between seeds [range]:
+do. Their loops can agree only as well as two seeds agree. Measured on the reduced scene at the old defaults
+(mass scaling 100, local damping in the drive; Numba, seeds 1-5, steady cycles 2-4 of 4), relative standard
+deviation between seeds [range]:
 
 =====================  ==================  ==================
                        p = 0.06 MPa        p = 0
@@ -27,10 +28,11 @@ contact stiffness differs by several per cent is caught; the interval's width is
 ensemble cannot pass anything. The deterministic parts of the model (contact law, walls, fill tube, foil)
 agree to 1 % or better in test_backends_yade.py.
 
-What the quick study measures: its foil carries most of the drive force (the foil-only envelope of the reduced
-scene gives 43.7 N of the 46.5 N peak force at p = 0.06 MPa, and 1.7 mJ per steady cycle against 1.6 mJ with
-the granules, mostly the local damping of the oscillating foil spheres), so the peak force is a foil quantity
-first, and the granules' share of the loss is their friction dissipation, 0.3-0.5 mJ a cycle.
+What the quick study measures: its foil carries most of the drive force (the foil links store 99 % of the energy
+a stroke stores, analysis.loops foil_elastic_share), so the peak force is a foil quantity first. With the drive
+undamped (issue 15) the loss is the granules' friction: at the issue-15 defaults friction makes 75-90 % of the
+reduced scene's drive work per cycle (the rest is stored while the packing still compacts), where the old
+defaults' local damping of the oscillating foil spheres dissipated about as much as the friction did.
 """
 
 from __future__ import annotations

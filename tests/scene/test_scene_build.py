@@ -126,6 +126,13 @@ def test_derived_quantities_table1(table1_spec):
     assert (derived["n_kfc"], derived["n_kfh"], derived["foil_particles"]) == (125, 100, 9163)
     assert (derived["centre_particles"], derived["pressure_centres"], derived["foil_links"]) == (3038, 2976, 12139)
     assert derived["E_kf"] == pytest.approx(200e6)
+    # auto mass scaling: I at the limit, the granules S_g = (1e-3 / I_1)^2, the foil lifted to the granules' step
+    assert derived["physical_inertial_number"] == pytest.approx(6.649e-4, rel=1e-3)
+    assert derived["inertial_number"] == pytest.approx(1e-3, rel=1e-9)
+    assert derived["granule_mass_scaling"] == pytest.approx((1e-3 / derived["physical_inertial_number"]) ** 2)
+    assert 1.0 < derived["foil_mass_scaling"] < derived["foil_mass_scaling_bound"]
+    assert (derived["fill_granule_mass_scaling"], derived["warnings"]) == (1.0, "none")
+    assert derived["critical_time_step"] > 3.0 * derived["physical_critical_time_step"]
     assert derived["time_step"] == pytest.approx(0.3 * derived["critical_time_step"])
     assert derived["steps_per_cycle"] == pytest.approx(1 / (20 * derived["time_step"]), abs=1)
     assert derived["oscillate_steps"] == pytest.approx(15 * derived["steps_per_cycle"], rel=1e-3)

@@ -273,7 +273,7 @@ def derived_quantities(spec: StudySpec) -> dict[str, int | float | str]:
     oscillate_steps) × (foil + min(seeded, granules_estimate)). The fill time is the highest granule's fall to
     the bottom plate at g / S_g plus the quiet time (at most the give-up time); pressurising counts ramp +
     minimum hold (the equilibrium criterion may extend it up to hold_max_time); oscillating counts cycles / f.
-    All with the time scaling applied.
+    All with the time scaling applied. warnings: what the mass scaling's choice warns of ("none" when nothing).
     """
     dimensions = lattice_dimensions(spec.geometry)
     scene = build_scene(spec)
@@ -329,4 +329,5 @@ def derived_quantities(spec: StudySpec) -> dict[str, int | float | str]:
         "oscillate_steps": oscillate_steps,
         "particle_steps_estimate": fill_steps * scene.n_particles
         + (pressurise_steps + oscillate_steps) * after_fill_particles,
+        "warnings": "; ".join(protocol.warnings) or "none",
     }

@@ -381,6 +381,7 @@ class YadeBackend:
             "particle_steps": int(summary["particle_steps"]),
             "drive_frequency": protocol.oscillate.frequency,
             "drive_amplitude": protocol.oscillate.amplitude,
+            "drive_ramp_cycles": protocol.oscillate.ramp_cycles,
         }
         if summary["resumed_from"] is not None:
             resumed = summary["resumed_from"]
