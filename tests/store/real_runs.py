@@ -25,9 +25,13 @@ REPOSITORY = Path(__file__).resolve().parents[2]
 QUICK_STUDY = REPOSITORY / "studies" / "quick.yaml"
 VPPSIM = Path(sys.executable).with_name("vppsim")
 
-#: The quick study shrunk to ~10 s of CPU: 40 granules in a lower envelope, a short fill and hold, two drive cycles
-#: at 100 Hz, and three particle snapshots over the drive; the granules placed with the suite's seed.
+#: The quick study shrunk to ~20 s of CPU: 40 granules in a lower envelope, a short fill and hold, two drive cycles
+#: at 100 Hz, and three particle snapshots over the drive; the granules placed with the suite's seed. A 100 Hz drive
+#: is far from quasi-static (I = 5.5e-3 even at physical masses: the run warns), and undamped its 40 loose granules
+#: rattle out of contact; the tests on this run check the store, the commands and the report, not the loop's
+#: fidelity, so its drive keeps Cundall's damping (the run warns of that too).
 TINY_OVERRIDES: tuple[str, ...] = (
+    "numerics.local_damping.oscillate=0.2",
     "excitation.cycles=2",
     "excitation.frequency=100",
     "granules.count=40",
