@@ -27,8 +27,8 @@ VPPSIM = Path(sys.executable).with_name("vppsim")
 _real_runs = load_test_module("vppsim_tests_real_runs", "real_runs.py")
 
 #: The suite's tiny quick study (tests/store/real_runs.py: 40 granules, a short fill and hold, drive cycles at 100 Hz)
-#: without its snapshots and seed (each test sets its seeds), with three drive cycles (two after an amplitude ramp of
-#: one cycle) and explicit cheap numerics (one thread, mass scaling 100, local damping 0.2 in every stage), so that
+#: without its snapshots and seed (each test sets its seeds), with four drive cycles (three after an amplitude ramp
+#: of one cycle: the measured loop needs two upward zero crossings after the ramp) and explicit cheap numerics (one thread, mass scaling 100, local damping 0.2 in every stage), so that
 #: changes of the defaults do not change what these tests cost.
 FIT_OVERRIDES: tuple[str, ...] = (
     *(
@@ -36,7 +36,7 @@ FIT_OVERRIDES: tuple[str, ...] = (
         for item in _real_runs.TINY_OVERRIDES
         if not item.startswith(("output.snapshot_frames", "numerics.seed", "excitation.cycles"))
     ),
-    "excitation.cycles=3",
+    "excitation.cycles=4",
     "numerics.threads=1",
     "numerics.mass_scaling=100",
     "numerics.local_damping=0.2",
@@ -59,15 +59,12 @@ def vppsim(*arguments: str, check: bool = True) -> subprocess.CompletedProcess:
 
 
 def write_loop_csv(run_directory: Path, path: Path) -> Path:
-    """The drive stage of a run as a measured-loop CSV (time, displacement, force), read with plain xarray, from
-    half a cycle before the first cycle after the drive's amplitude ramp: a measured loop carries no flag of a
-    ramp, so the ramp's full cycles are left out, and the recording starts mid-cycle, as a measurement would."""
+    """The drive stage of a run after its amplitude ramp as a measured-loop CSV (time, displacement, force), read
+    with plain xarray: a measured loop carries no flag of a ramp, so the ramp's cycles are left out."""
     with xr.open_dataset(run_directory / "run.nc") as dataset:
         ramping = np.asarray(dataset["in_drive_ramp"].values, dtype=bool)
         starts = np.asarray(dataset["cycle_start_time"].values)
-        ends = np.asarray(dataset["cycle_end_time"].values)
-        first = int(np.flatnonzero(~ramping)[0])
-        recording_start = starts[first] - 0.5 * (ends[first] - starts[first])
+        recording_start = starts[int(np.flatnonzero(~ramping)[0])]
         driving = (np.asarray(dataset["stage"].values) == STAGE_CODES["oscillate"]) & (
             np.asarray(dataset["time"].values) >= recording_start
         )

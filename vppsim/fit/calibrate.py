@@ -322,21 +322,9 @@ class _Calibration:
             return attributes["noise_floor"], attributes["noise_distances"], attributes["noise_energy_spread"]
         values = _probe_values(self.variants, self.settings.parameters)
         self.report(f"noise floor: {self.settings.noise_seeds} seeds at {_label(values)}")
-        base_seed = self.variants.base_spec.numerics.seed
-        seeds = range(base_seed, base_seed + self.settings.noise_seeds)
-        runs = self.variants.run([Variant(values, seed) for seed in seeds], self.executor)
-        distances, energies = [], []
-        for run in runs:
-            self.runs_reused += run.reused
-            self.runs_run += not run.reused
-            if not run.completed:
-                raise CalibrationError(
-                    f"the noise-floor run at seed {run.variant.seed} ({_label(values)}) failed: {run.failure}. The "
-                    "study must run at its own values; fix it, or narrow the ranges."
-                )
-            shape = run_loop_shape(run.directory, self.measured.grid)
-            distances.append(loop_distance(shape, self.measured).total)
-            energies.append(shape.loop_area)
+        shapes = self.seed_shapes(values)
+        distances = [loop_distance(shape, self.measured).total for shape in shapes]
+        energies = [shape.loop_area for shape in shapes]
         floor = float(np.std(distances, ddof=1))
         spread = float((max(energies) - min(energies)) / abs(np.mean(energies)))
         self.study.set_user_attr("noise_probe_values", dict(values))
@@ -355,8 +343,8 @@ class _Calibration:
             self.runs_run += not run.reused
             if not run.completed:
                 raise CalibrationError(
-                    f"the best parameters ({_label(values)}) failed at seed {run.variant.seed}: {run.failure}. "
-                    "Narrow the ranges to where the study runs."
+                    f"the run of {_label(values)} at seed {run.variant.seed} failed: {run.failure}. These values "
+                    "must run at every noise seed: fix the study, or narrow the ranges to where it runs."
                 )
             shapes.append(run_loop_shape(run.directory, self.measured.grid))
         return shapes
