@@ -83,7 +83,7 @@ def inflation_spec(geometry: dict, modulus_rule: str = "paper", bending_factor: 
             "ramp_time": 0.005,
             "hold_time": 0.0,
             "hold_max_time": hold_max_time,
-            "hold_kinetic_energy_ratio": 1e-9,
+            "hold_unbalanced_force": 1e-9,  # no early end: hold to hold_max_time
         },
         numerics={"local_damping": 0.5, "threads": 1},
     )

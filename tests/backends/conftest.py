@@ -11,8 +11,11 @@ from vppsim.engine.yade.backend import YadeBackend
 
 
 #: The quick envelope without granules (no fill: a deterministic, granule-free path), a short pressurise and one
-#: fast drive cycle on one thread: the backends' shared small protocol run (about 10 s in Yade).
+#: fast drive cycle on one thread: the backends' shared small protocol run (about 10 s in Yade). The foil spheres
+#: 100 times heavier: the backends are compared like for like at the same numerics, and at physical foil masses
+#: (auto, for a scene without granules) Yade takes two minutes for it.
 FOIL_ONLY_OVERRIDES = (
+    "numerics.mass_scaling.foil=100",
     "granules.count=none",
     "loading.ramp_time=0.004",
     "loading.hold_time=0.004",

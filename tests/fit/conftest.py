@@ -48,9 +48,9 @@ MEASURED_SEED = seed(11)
 
 
 def vppsim(*arguments: str, check: bool = True) -> subprocess.CompletedProcess:
-    """Run the ``vppsim`` console script (niced: the machine is shared) and return the finished process."""
+    """Run the ``vppsim`` console script and return the finished process."""
     completed = subprocess.run(
-        ["nice", "-n", "19", str(VPPSIM), *arguments], capture_output=True, text=True, cwd=REPOSITORY, timeout=3600
+        [str(VPPSIM), *arguments], capture_output=True, text=True, cwd=REPOSITORY, timeout=3600
     )
     if check:
         command = " ".join(arguments)

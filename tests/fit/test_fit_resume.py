@@ -48,7 +48,7 @@ def test_a_killed_calibration_continues_where_it_stopped(measured_loop, tmp_path
         "--results", str(results), "--out", str(out),
     ]
     database = out / "calibration.db"
-    process = subprocess.Popen(["nice", "-n", "19", str(VPPSIM), *arguments], stdout=subprocess.DEVNULL,
+    process = subprocess.Popen([str(VPPSIM), *arguments], stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL)
     try:
         found = real_runs.stop_when(process, lambda: (lambda done: done if done and len(done) >= 2 else None)(

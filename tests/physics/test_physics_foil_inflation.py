@@ -129,13 +129,14 @@ def test_odd_lattice_without_bending_shears_sideways(results):
 
     The seam's resultant (p 8 r_kf² per ring) meets a net without in-plane shear stiffness (free sphere rotations
     relax the link shear springs): the mid-height ring moves ~370 u sideways, the seam spheres ~770 u inward
-    (u = 0.45 µm), the ring mean is meaningless (−36 u) and the tube has not settled (kinetic ≈ elastic energy).
+    (u = 0.45 µm) and the ring mean is meaningless (−36 u). At physical foil masses (auto mass scaling of a
+    foil-only scene) the sheared tube comes to rest within the hold (kinetic / elastic energy 5e-5); with masses
+    100 times heavier it was still moving (kinetic ≈ elastic): the shear is the net's equilibrium, not a transient.
     This test pins the diagnosis; when the seam or the shear stiffness is fixed it must be rewritten.
     """
     result = results("QUICK_ODD", "paper", 0.0)
     assert result.ring_shift_ratio > 50.0
     assert result.seam_ratio < -100.0
-    assert result.kinetic_to_elastic > 1e-3
 
 
 @pytest.mark.slow

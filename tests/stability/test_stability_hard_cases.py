@@ -154,13 +154,15 @@ def test_overlaps_stay_within_their_bounds(case_runs, case, reduced):
 
 @pytest.mark.parametrize(("case", "reduced"), _cases("residual"))
 def test_energy_residual_is_below_one_percent_of_the_work_or_the_step_s(case_runs, case, reduced):
-    """max |work in − (Δ stored + dissipated)| over the run below 1 % of the work of gravity, pressure and drive;
-    where the default step leaves more, the half-step twin's is below 1 % and RESIDUAL_CONVERGENCE times smaller:
-    the ledger's integration error, not a term it misses."""
+    """max |work in − (Δ stored + dissipated)| over the run below 1 % of the work of gravity, pressure and drive,
+    or, where the step leaves more, RESIDUAL_CONVERGENCE times smaller at half the step: the ledger's integration
+    error, not a term it misses. At the default step the half-step twin must be below 1 % (a case run at a
+    fraction of the stability limit, as 0.9, only has to converge: its residual is first order in its step)."""
     members = case_runs.checked(case, reduced)
     for member in members:
         at_step, at_half_step = (run.energy_residual_over_work() for run in member.runs)
-        assert at_half_step < RESIDUAL_LIMIT, describe(case, members)
+        if case.time_step_fraction is None:
+            assert at_half_step < RESIDUAL_LIMIT, describe(case, members)
         assert at_step < RESIDUAL_LIMIT or at_step > RESIDUAL_CONVERGENCE * at_half_step, describe(case, members)
 
 
