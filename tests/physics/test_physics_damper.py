@@ -1,4 +1,4 @@
-"""The quick damper end to end through ``run_study``: no granule escapes, closed loops, energy closure, E_d(p).
+"""The quick damper end to end through ``run_study``: no granule escapes, closed loops, E_d(p).
 
 The default tests run a *reduced* quick study (REDUCED_OVERRIDES: 2 drive cycles, a shorter fill quiet time and
 pressure hold) at two underpressures, 0 and 0.09 MPa, shared by all tests of the module through one fixture.
@@ -6,10 +6,14 @@ The slow test runs the full quick study (5 cycles) over 0, 0.03, 0.06, 0.09 MPa 
 
 What each number means (run.nc, vppsim.analysis.loops):
 * ``escaped_granules``: granules whose centre is outside the envelope's radial extent or beyond the plates;
-* ``dissipated_energy``: the loop area ∮ F dx of a cycle [J]; ``cycle_drive_work``: the drive's work over the
-  same cycle from the energy ledger. On a closed loop the two agree (the force history returns to its start);
-* ``energy_residual``: cumulative work in − (stored + dissipated) [J]; over the drive stage its change is the
-  ledger's closure error.
+* ``dissipated_energy``: the drive's work over a cycle from the energy ledger [J]; ``loop_area``: the sampled
+  ∮ F dx of the same cycle. On a closed loop the two agree (the force history returns to its start), so the
+  comparison is made on the cycles after the drive's amplitude ramp.
+
+The energy residual of this protocol is asserted by the hard cases (tests/stability: the reference case is this
+reduced quick study), which run each member with its half-step twin: in the undamped drive the residual is first
+order in the step (1.2–1.5 % of the drive work at the default step, halving with it), so one run alone cannot
+tell the integration error from a missing term.
 """
 
 from __future__ import annotations
@@ -63,14 +67,6 @@ def stage_mask(dataset: xr.Dataset, name: str) -> np.ndarray:
     return dataset["stage"].values == STAGE_CODES[name]
 
 
-def oscillation_change(dataset: xr.Dataset, name: str) -> float:
-    """Change of the cumulative ledger variable ``name`` [J] over the oscillation stage (last fill/pressurise
-    sample before it to its last sample)."""
-    values = dataset[name].values
-    oscillating = np.flatnonzero(stage_mask(dataset, "oscillate"))
-    return float(values[oscillating[-1]] - values[oscillating[0] - 1])
-
-
 def test_no_granule_escapes_at_009_mpa(reduced_runs):
     """At 0.09 MPa escaped_granules is 0 in every sample of the fill, pressurise and oscillate stages."""
     dataset = reduced_runs[0.09e6]
@@ -100,25 +96,18 @@ def sampling_yardstick(dataset: xr.Dataset) -> np.ndarray:
 
 @pytest.mark.parametrize("underpressure", REDUCED_PRESSURES, ids=["0 MPa", "0.09 MPa"])
 def test_loops_are_closed_with_positive_area(reduced_runs, underpressure):
-    """Every cycle: ∮ F dx > 0, and the sampled loop area equals E_d, the ledger's exact drive work over the cycle,
-    within 3 % or within what halving the sampling moves the area by, whichever is larger."""
+    """Every cycle: ∮ F dx > 0; and after the drive's ramp the sampled loop area equals E_d, the ledger's exact
+    drive work over the cycle, within 3 % or within what halving the sampling moves the area by, whichever is
+    larger (inside the ramp the loop does not close: its amplitude grows over the cycle)."""
     dataset = reduced_runs[underpressure]
     area = dataset["loop_area"].values
     drive_work = dataset["dissipated_energy"].values
     assert area.size == 2
     assert np.all(area > 0.0)
-    bound = np.maximum(0.03 * np.abs(drive_work), sampling_yardstick(dataset))
-    assert np.all(np.abs(area - drive_work) <= bound), (area, drive_work, bound)
-
-
-@pytest.mark.parametrize("underpressure", REDUCED_PRESSURES, ids=["0 MPa", "0.09 MPa"])
-def test_energy_residual_over_the_drive_is_below_one_percent(reduced_runs, underpressure):
-    """|Δ energy_residual| over the oscillation stage < 1 % of the drive work over it."""
-    dataset = reduced_runs[underpressure]
-    drive_work = oscillation_change(dataset, "drive_work")
-    residual = oscillation_change(dataset, "energy_residual")
-    assert drive_work > 0.0
-    assert abs(residual) < 0.01 * drive_work
+    closed = dataset["in_drive_ramp"].values == 0
+    assert closed.any()
+    bound = np.maximum(0.03 * np.abs(drive_work), sampling_yardstick(dataset))[closed]
+    assert np.all(np.abs(area - drive_work)[closed] <= bound), (area, drive_work, bound)
 
 
 def test_dissipation_rises_with_underpressure(reduced_runs):
@@ -137,7 +126,6 @@ def test_dissipation_per_cycle_rises_over_four_underpressures(tmp_path):
     for pressure in pressures:
         dataset = run_quick(tmp_path, pressure)
         assert int(dataset["escaped_granules"].values.max()) == 0
-        assert abs(oscillation_change(dataset, "energy_residual")) < 0.01 * oscillation_change(dataset, "drive_work")
         energies.append(float(dataset["dissipated_energy"].values[2:].mean()))
     seeds = [energies[2]] + [
         float(run_quick(tmp_path, 0.06e6, seed=seed)["dissipated_energy"].values[2:].mean()) for seed in (2, 3)
