@@ -115,11 +115,12 @@ def _runs(case_runs, case, reduced):
 
 @pytest.mark.parametrize(("case", "reduced"), _cases("complete"))
 def test_no_nan_and_run_completes(case_runs, case, reduced):
-    """Every run finishes (no guard trip) and every recorded history is finite."""
+    """Every run finishes (no guard trip) and every recorded history is finite (the histories on ``time``: a cycle
+    metric may be NaN where it is not defined, as the foil's share of a stroke inside the drive's ramp)."""
     for run in _runs(case_runs, case, reduced):
         assert run.completed, run.dataset.attrs["failure"]
         for name, variable in run.dataset.data_vars.items():
-            if variable.dtype.kind == "f":
+            if variable.dtype.kind == "f" and "time" in variable.dims:
                 assert np.isfinite(variable.values).all(), f"{name} has NaN/inf in case {case.name}"
 
 
