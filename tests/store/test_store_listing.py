@@ -126,6 +126,8 @@ def test_the_command_prints_whole_lines_into_a_pipe_and_says_when_there_is_nothi
     (stale,) = [line for line in lines if line.startswith("stale")]
     assert stale.rstrip().endswith("run it again to replace the partial run.nc") and len(stale.rstrip()) > 80
     assert "…" not in result.output
-    assert lines[-1] == "2 run(s): 1 done, 1 stale"
+    summary = lines.index("2 run(s): 1 done, 1 stale")
+    # below the summary only the runs that warn, one whole line each (the synthetic run books local damping)
+    assert all(line.startswith("run ") and "warning" in line for line in lines[summary + 1:])
     empty = CliRunner().invoke(vppsim.cli.app, ["ls", str(tmp_path / "nothing")])
     assert empty.exit_code == 0 and empty.output == "no runs found\n"
