@@ -227,7 +227,8 @@ def granule_rolling_round_the_fill_tube():
     under gravity, so the normal force, the incremental shear carried round with the turning normal, the
     ratcheting factor, the Coulomb cap and the torque all act. The fill lasts 20 ms; no other granule is there.
 
-    The granule's mass is scaled 100 x (the foil's: auto), the weight physical, so it sinks at g / 100: on this
+    The granule's mass is scaled 100 x in every stage, the fill included (the foil's: auto), the weight physical,
+    so it sinks at g / 100: on this
     path rounding stays rounding (Numba against itself with the launch speed changed by 1e-14: 7e-8 of the
     kinetic energy at most, no contact sample differs), so the backends can be held to the same contact at
     every sample. At physical granule mass (the default's S_g = 1 here, step 3.1e-7 s) the same 1e-14 grows to
@@ -239,7 +240,7 @@ def granule_rolling_round_the_fill_tube():
         stages=dict(fill=dict(max_time=0.02, quiet_time=0.005)),
         loading=dict(underpressure=0.0, ramp_time=0.0, hold_time=0.0, hold_max_time=1e-5),
         excitation=dict(cycles=1, frequency=2000.0, amplitude=1e-7),
-        numerics=dict(mass_scaling=dict(granules=100, foil="auto")),
+        numerics=dict(mass_scaling=dict(granules=100, foil="auto"), fill_mass_scaling=dict(granules=100, foil="auto")),
     )
     scene = build_scene(spec)
     granule = scene.n_particles - 1
