@@ -375,7 +375,7 @@ class OscillateStage(Stage):
         after_fill_effects(run, drive=True)
         run.port.set_loads(drive_amplitude=stage["amplitude"], drive_omega=2.0 * math.pi * stage["frequency"],
                            drive_time_origin=run.port.time,
-                           drive_ramp_time=stage.get("ramp_cycles", 0.0) / stage["frequency"])
+                           drive_ramp_time=stage["ramp_cycles"] / stage["frequency"])
         run.recorder.displacement_origin = run.port.top_plate_z()
         run.sample("oscillate")
 

@@ -156,15 +156,17 @@ class NumbaPort:
         for name, value in changes.items():
             setattr(self.sim.controls, name, value)
 
+    def _damped(self) -> bool:
+        """The compiled step damps only where the scene allows it and the stage's λ is not 0."""
+        return self.scene.effects.local_damping and self.sim.params.local_damping > 0.0
+
     def set_effects(self, **flags: bool) -> None:
-        damped = self.scene.effects.local_damping and self.sim.params.local_damping > 0.0
-        self.sim.set_effects(dataclasses.replace(self.scene.effects, **flags, local_damping=damped))
+        self.sim.set_effects(dataclasses.replace(self.scene.effects, **flags, local_damping=self._damped()))
 
     def set_numerics(self, granule_mass_scaling: float, foil_mass_scaling: float, local_damping: float,
                      time_step: float) -> None:
         self.sim.set_numerics(granule_mass_scaling, foil_mass_scaling, local_damping, time_step)
-        damped = self.scene.effects.local_damping and local_damping > 0.0
-        self.sim.set_effects(dataclasses.replace(self.sim.effects, local_damping=damped))
+        self.sim.set_effects(dataclasses.replace(self.sim.effects, local_damping=self._damped()))
 
     def unbalanced_force(self) -> float:
         return self.sim.unbalanced_force()
