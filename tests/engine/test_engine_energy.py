@@ -110,3 +110,45 @@ def test_ledger_books_the_overlap_a_scene_starts_with(scenes):
     print(f"initial overlap: kinetic {ledger.kinetic_energy / initial:.6f} of ½ k u², residual {ledger.energy_residual / initial:.1e}")
     assert ledger.kinetic_energy == pytest.approx(initial, rel=1e-3)
     assert abs(ledger.energy_residual) < 1e-3 * initial
+
+
+def _squeezed_roller(scenes, step_fraction: float) -> tuple[float, float, float]:
+    """A soft sphere (E = 1 MPa) squeezed 5 % deep between two plates, thrown sideways at 1 m/s, run for 80
+    √(m/k) at ``step_fraction`` √(m/k). Returns (shear kinematics work, friction, worst |residual|), all over the
+    initial kinetic energy."""
+    radius = scenes.RADIUS
+    young = 1.0e6
+    overlap = 0.05 * radius
+    planes = [
+        scenes.plane(0.0, young_modulus=young, friction_angle=0.3),
+        scenes.plane(2.0 * radius - 2.0 * overlap, facing_up=False, young_modulus=young, friction_angle=0.3),
+    ]
+    scene = scenes.granular_scene(
+        np.array([[0.0, 0.0, radius - overlap]]), radius, young_modulus=young, friction_angle=0.3, planes=planes,
+        velocities=np.array([[0.0, 1.0, 0.0]]),
+    )
+    period = math.sqrt(scenes.sphere_mass() / (young * radius))
+    sim = scenes.simulation(scene, step_fraction * period, max_overlap_ratio=0.5)
+    initial = sim.kinetic_energy()
+    worst = 0.0
+    for _ in range(200):
+        sim.advance(round(0.4 / step_fraction))
+        worst = max(worst, abs(sim.ledger().energy_residual))
+    ledger = sim.ledger()
+    return ledger.shear_kinematics_work / initial, ledger.friction_dissipation / initial, worst / initial
+
+
+def test_ledger_books_the_work_of_the_shear_kinematics(scenes):
+    """Friction makes the squeezed sphere roll, and Yade's ratcheting-free kinematics (the spring incremented with
+    the spin at the full radius R, the force acting at R − u_n/2) put in work the springs do not see. Booked as
+    ``shear_kinematics_work``, what is left of the residual is the step's: it halves with the step, and at the half
+    step it is a fraction of the term (measured: term 1.67 % of the initial kinetic energy; residual 0.67 %, 0.33 %
+    at 0.02, 0.01 √(m/k); left out, the residual would stay at 2.6 % whatever the step)."""
+    kinematics, friction, worst = _squeezed_roller(scenes, 0.02)
+    half_kinematics, _, half_worst = _squeezed_roller(scenes, 0.01)
+    print(f"squeezed roller: kinematics work {kinematics:.3e}, friction {friction:.3e} of the initial kinetic energy; "
+          f"worst |residual| {worst:.2e}, {half_worst:.2e} at 0.02, 0.01 sqrt(m/k)")
+    assert friction > 0.1  # it slid before it rolled
+    assert abs(kinematics) > 0.01 and half_kinematics == pytest.approx(kinematics, rel=0.05)
+    assert half_worst < 0.6 * worst
+    assert half_worst < 0.25 * abs(kinematics)

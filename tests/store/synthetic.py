@@ -106,6 +106,7 @@ def synthetic_run_result(
         "gravity_work": gravity_work,
         "pressure_work": pressure_work,
         "drive_work": drive_work,
+        "shear_kinematics_work": np.zeros(time.size),  # a synthetic loop has no contact kinematics
         "energy_residual": energy_residual,
     }
     assert set(series) == set(HISTORY_VARIABLES)

@@ -31,7 +31,10 @@ import numpy as np
 BUILT_IN_STAGES = ("build", "fill", "pressurise", "oscillate")
 
 #: The energy ledger of every engine (J), in this order. Cumulative works and dissipations since t = 0;
-#: ``link_elastic_energy`` is the foil links' share of ``elastic_energy`` (the rest is in contacts and walls).
+#: ``link_elastic_energy`` is the foil links' share of ``elastic_energy`` (the rest is in contacts and walls);
+#: ``shear_kinematics_work`` is what Yade's ratcheting-free shear kinematics put in (see
+#: vppsim.engine.numba.laws.shear_kinematics_work), NaN where an engine does not book it (it then stays in the
+#: residual). residual = gravity + pressure + drive (+ shear kinematics) work − stored − dissipated.
 LEDGER_NAMES = (
     "kinetic_energy",
     "elastic_energy",
@@ -41,6 +44,7 @@ LEDGER_NAMES = (
     "gravity_work",
     "pressure_work",
     "drive_work",
+    "shear_kinematics_work",
     "energy_residual",
 )
 

@@ -35,6 +35,11 @@ _UNITS_AND_LONG_NAMES: dict[str, tuple[str, str]] = {
     "gravity_work": ("J", "cumulative work of gravity"),
     "pressure_work": ("J", "cumulative work of the pressure forces"),
     "drive_work": ("J", "cumulative work done by the drive on the driven bodies"),
+    "shear_kinematics_work": (
+        "J",
+        "cumulative work the shear forces put in beyond their springs' share (Yade's ratcheting-free contact "
+        "kinematics); NaN where the engine does not book it",
+    ),
     "energy_residual": ("J", "work in minus stored and dissipated energy (ledger closure error)"),
 }
 
@@ -43,7 +48,7 @@ _UNITS_AND_LONG_NAMES: dict[str, tuple[str, str]] = {
 HISTORY_VARIABLES: dict[str, tuple[str, str]] = {name: _UNITS_AND_LONG_NAMES[name] for name in HISTORY_NAMES}
 
 #: Histories that run.nc files of older vppsim versions lack (read back as NaN).
-LATER_HISTORIES: frozenset[str] = frozenset({"force_fixed", "link_elastic_energy"})
+LATER_HISTORIES: frozenset[str] = frozenset({"force_fixed", "link_elastic_energy", "shear_kinematics_work"})
 
 
 @dataclasses.dataclass

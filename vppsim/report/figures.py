@@ -34,6 +34,7 @@ LEDGER_TERMS: dict[str, str] = {
     "link_elastic_energy": "elastic energy of the foil links",
     "friction_dissipation": "friction dissipation",
     "damping_dissipation": "local-damping dissipation",
+    "shear_kinematics_work": "work of the shear kinematics",
 }
 
 COLOUR_MAP = "viridis"

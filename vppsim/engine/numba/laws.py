@@ -73,6 +73,26 @@ def coulomb_cap(fx, fy, fz, normal_force, tan_friction, ks):
 
 
 @numba.njit(inline="always", cache=True)
+def shear_kinematics_work(velocity, spin, a, b, nx, ny, nz, alpha, overlap, old_x, old_y, old_z, fx, fy, fz, dt):
+    """Work [J] the shear force of a sphere pair puts into the bodies over a step beyond what its spring books.
+
+    The spring is incremented with Yade's ratcheting-free velocity (:func:`tangential_velocity`: translation x
+    alpha, spin at the full radii) while the force acts at the contact point, u_n / 2 inside each radius (the
+    torque arm). The bodies gain F̄_s · v_contact dt and the spring (with its slip) takes F̄_s · v_spring dt, so
+    the model puts in F̄_s · (v_contact − v_spring) dt, v_contact − v_spring = (1 − alpha)(v_b − v_a) +
+    (u_n / 2)(ω_a + ω_b) × n. F̄_s is the mean of the rotated old shear force (old_*) and the new one (f*)."""
+    ca = 1.0 - alpha
+    half = 0.5 * overlap
+    wx = spin[a, 0] + spin[b, 0]
+    wy = spin[a, 1] + spin[b, 1]
+    wz = spin[a, 2] + spin[b, 2]
+    dvx = ca * (velocity[b, 0] - velocity[a, 0]) + half * (wy * nz - wz * ny)
+    dvy = ca * (velocity[b, 1] - velocity[a, 1]) + half * (wz * nx - wx * nz)
+    dvz = ca * (velocity[b, 2] - velocity[a, 2]) + half * (wx * ny - wy * nx)
+    return 0.5 * ((old_x + fx) * dvx + (old_y + fy) * dvy + (old_z + fz) * dvz) * dt
+
+
+@numba.njit(inline="always", cache=True)
 def tangential_velocity(velocity, spin, a, b, radius_a, radius_b, nx, ny, nz, alpha):
     """Tangential velocity of body b relative to body a at their contact (Yade ScGeom::getIncidentVel with
     avoidGranularRatcheting: the translational part scaled by alpha = (R_a + R_b)/(R_a + R_b - u_n))."""

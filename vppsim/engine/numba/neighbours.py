@@ -182,6 +182,7 @@ def empty_pairs(n_particles: int) -> Pairs:
         penetration=np.zeros(0),
         elastic_energy=np.zeros(0),
         dissipation=np.zeros(0),
+        kinematics_work=np.zeros(0),
     )
 
 
@@ -218,4 +219,5 @@ def build_pairs(position, radius, motion, partners, skin: float, previous: Pairs
         penetration=penetration,
         elastic_energy=np.zeros(n_pairs),
         dissipation=np.zeros(n_pairs),
+        kinematics_work=np.zeros(n_pairs),
     )

@@ -37,6 +37,12 @@ class SimulationUnstable(RuntimeError):
 #: Energy ledger (J): cumulative works and dissipations since the simulation began, under the driver's names.
 Ledger = namedtuple("Ledger", LEDGER_NAMES)
 
+#: Per-body accumulators of the ledger (cumulative J); a removed particle's share stays in the ledger.
+ACCUMULATED_NAMES = (
+    "friction_dissipation", "damping_dissipation", "drive_work", "pressure_work", "gravity_work",
+    "shear_kinematics_work",
+)
+
 
 class Simulation:
     """Numba DEM state of one scene plus the compiled step of the current effects.
@@ -76,9 +82,7 @@ class Simulation:
         self.neighbour_builds = 0
         self.pairs = empty_pairs(scene.n_particles)
         self._needs_rebuild = True
-        self._removed = dict.fromkeys(
-            ("friction_dissipation", "damping_dissipation", "drive_work", "pressure_work", "gravity_work"), 0.0
-        )
+        self._removed = dict.fromkeys(ACCUMULATED_NAMES, 0.0)
         self._energy_offset = 0.0
         self._energy_offset = -self._stored_energy()
         # Contacts present at t = 0 are first evaluated by step 0; their energy is booked then (see advance).
@@ -280,13 +284,16 @@ class Simulation:
         drive = float(b.drive_work.sum()) + gone["drive_work"]
         friction = float(b.friction_dissipation.sum()) + gone["friction_dissipation"]
         damping = float(b.damping_dissipation.sum()) + gone["damping_dissipation"]
+        kinematics = float(b.shear_kinematics_work.sum()) + gone["shear_kinematics_work"]
         kinetic = self.kinetic_energy()
         elastic = self.elastic_energy()
-        residual = gravity + pressure + drive - (kinetic + elastic + self._energy_offset) - friction - damping
+        works = gravity + pressure + drive + kinematics
+        residual = works - (kinetic + elastic + self._energy_offset) - friction - damping
         return Ledger(
             kinetic_energy=kinetic, elastic_energy=elastic, link_elastic_energy=self.link_elastic_energy(),
             friction_dissipation=friction, damping_dissipation=damping,
-            gravity_work=gravity, pressure_work=pressure, drive_work=drive, energy_residual=residual,
+            gravity_work=gravity, pressure_work=pressure, drive_work=drive, shear_kinematics_work=kinematics,
+            energy_residual=residual,
         )
 
     def remove_particles(self, remove: np.ndarray) -> int:
@@ -303,7 +310,7 @@ class Simulation:
         with self._booking_the_stored_energy_change():
             keep = ~remove
             b = self.bodies
-            for name in ("friction_dissipation", "damping_dissipation", "drive_work", "pressure_work", "gravity_work"):
+            for name in ACCUMULATED_NAMES:
                 self._removed[name] += float(getattr(b, name)[remove].sum())
             self.bodies = engine_state.Bodies(*(np.ascontiguousarray(field[keep]) for field in b))
             w = self.walls

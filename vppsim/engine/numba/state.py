@@ -42,6 +42,7 @@ class Bodies(NamedTuple):
     drive_work: np.ndarray  # (N,) J, cumulative work of the drive through this particle
     pressure_work: np.ndarray  # (N,) J, cumulative
     gravity_work: np.ndarray  # (N,) J, cumulative
+    shear_kinematics_work: np.ndarray  # (N,) J, cumulative, half of each contact's and link's share
 
 
 class Materials(NamedTuple):
@@ -66,6 +67,7 @@ class Pairs(NamedTuple):
     penetration: np.ndarray  # (P,) m, u_n (<= 0 when not touching)
     elastic_energy: np.ndarray  # (P,) J
     dissipation: np.ndarray  # (P,) J, friction dissipation of the last step
+    kinematics_work: np.ndarray  # (P,) J, shear kinematics work of the last step (laws.shear_kinematics_work)
 
 
 class Links(NamedTuple):
@@ -81,6 +83,7 @@ class Links(NamedTuple):
     torque_on_first: np.ndarray  # (L, 3) output (contact-point torque plus bending moment)
     torque_on_second: np.ndarray  # (L, 3) output
     elastic_energy: np.ndarray  # (L,) J
+    kinematics_work: np.ndarray  # (L,) J, shear kinematics work of the last step (laws.shear_kinematics_work)
     by_particle_start: np.ndarray  # (N+1,) int64 CSR: links of each particle
     by_particle_link: np.ndarray  # (2L,) int64 link index, grouped by particle
     by_particle_sign: np.ndarray  # (2L,) float64 +1 when the particle is ``first``, -1 when ``second``
@@ -165,6 +168,7 @@ def make_bodies(scene: Scene) -> Bodies:
         drive_work=np.zeros(n),
         pressure_work=np.zeros(n),
         gravity_work=np.zeros(n),
+        shear_kinematics_work=np.zeros(n),
     )
 
 
@@ -215,6 +219,7 @@ def make_links(scene: Scene) -> Links:
         torque_on_first=_zeros3(n_links),
         torque_on_second=_zeros3(n_links),
         elastic_energy=np.zeros(n_links),
+        kinematics_work=np.zeros(n_links),
         by_particle_start=start,
         by_particle_link=link_of_end[order],
         by_particle_sign=sign_of_end[order],

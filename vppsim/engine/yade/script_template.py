@@ -840,6 +840,7 @@ class YadePort:
             "gravity_work": gravity,
             "pressure_work": pressure,
             "drive_work": drive,
+            "shear_kinematics_work": math.nan,  # Yade's energy tracker does not book it: it is in the residual
             "energy_residual": residual,
         }
 

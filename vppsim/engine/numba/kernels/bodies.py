@@ -82,6 +82,7 @@ def make_body_kernel(
         drive_work = bodies.drive_work
         pressure_work = bodies.pressure_work
         gravity_work = bodies.gravity_work
+        shear_kinematics_work = bodies.shear_kinematics_work
         young = materials.young_modulus
         ratio = materials.poisson_ratio
         tan_friction = materials.tan_friction
@@ -92,12 +93,14 @@ def make_body_kernel(
         pair_arm = pairs.torque_arm
         pair_penetration = pairs.penetration
         pair_dissipation = pairs.dissipation
+        pair_kinematics_work = pairs.kinematics_work
         link_start = links.by_particle_start
         link_index = links.by_particle_link
         link_sign = links.by_particle_sign
         link_force = links.force_on_first
         link_torque_first = links.torque_on_first
         link_torque_second = links.torque_on_second
+        link_kinematics_work = links.kinematics_work
         centre_force = centres.force
         wall_point = walls.point
         wall_normal = walls.normal
@@ -126,6 +129,7 @@ def make_body_kernel(
             ty = 0.0
             tz = 0.0
             ra = radius[a]
+            extra_work = 0.0  # shear kinematics work of this body's contacts and links, half of each
             if CONTACTS:
                 slip = 0.0
                 for p in range(row_start[a], row_start[a + 1]):
@@ -139,6 +143,7 @@ def make_body_kernel(
                     ty += arm * pair_arm[p, 1]
                     tz += arm * pair_arm[p, 2]
                     slip += pair_dissipation[p]
+                    extra_work += 0.5 * pair_kinematics_work[p]
                 for q in range(by_other_start[a], by_other_start[a + 1]):
                     p = by_other_pair[q]
                     if pair_penetration[p] <= 0.0:
@@ -151,10 +156,12 @@ def make_body_kernel(
                     ty += arm * pair_arm[p, 1]
                     tz += arm * pair_arm[p, 2]
                     slip += pair_dissipation[p]
+                    extra_work += 0.5 * pair_kinematics_work[p]
                 friction_dissipation[a] += 0.5 * slip
             if LINKS:
                 for q in range(link_start[a], link_start[a + 1]):
                     l = link_index[q]
+                    extra_work += 0.5 * link_kinematics_work[l]
                     if link_sign[q] > 0.0:
                         fx += link_force[l, 0]
                         fy += link_force[l, 1]
@@ -258,6 +265,9 @@ def make_body_kernel(
                         fsx, fsy, fsz = rotate_shear(
                             wall_shear[a, w, 0], wall_shear[a, w, 1], wall_shear[a, w, 2], ox, oy, oz, nx, ny, nz, twist
                         )
+                        rotated_x = fsx
+                        rotated_y = fsy
+                        rotated_z = fsz
                         # Yade's Ig2_Wall_Sphere_ScGeom avoids ratcheting too: translation x 2R/(2R - u_n)
                         alpha = 2.0 * ra / (2.0 * ra - un)
                         vx = -alpha * velocity[a, 0] - ra * (spin[a, 1] * nz - spin[a, 2] * ny)
@@ -271,6 +281,14 @@ def make_body_kernel(
                             fsx, fsy, fsz, normal_force, min(tan_friction[ma], tan_wall), ks
                         )
                         friction_dissipation[a] += slip_wall
+                        # laws.shear_kinematics_work with the particle as body a and the wall as b (velocity wall_vz, no spin)
+                        ca = 1.0 - alpha
+                        half = 0.5 * un
+                        extra_work += 0.5 * dt * (
+                            (rotated_x + fsx) * (-ca * velocity[a, 0] + half * (spin[a, 1] * nz - spin[a, 2] * ny))
+                            + (rotated_y + fsy) * (-ca * velocity[a, 1] + half * (spin[a, 2] * nx - spin[a, 0] * nz))
+                            + (rotated_z + fsz) * (ca * (wall_vz - velocity[a, 2]) + half * (spin[a, 0] * ny - spin[a, 1] * nx))
+                        )
                         energy += 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
                     wall_shear[a, w, 0] = fsx
                     wall_shear[a, w, 1] = fsy
@@ -295,6 +313,7 @@ def make_body_kernel(
                     tz += arm * (nx * wfy - ny * wfx)
                     if DRIVE and w < n_planes and wall_motion[w] == DRIVEN:
                         plate_fz += wfz
+            shear_kinematics_work[a] += extra_work
             fx += pfx
             fy += pfy
             fz += pfz

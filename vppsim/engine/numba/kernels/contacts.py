@@ -13,6 +13,7 @@ from vppsim.engine.numba.laws import (
     hertz_coefficients,
     linear_stiffness,
     rotate_shear,
+    shear_kinematics_work,
     tangential_velocity,
 )
 
@@ -44,6 +45,7 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
         penetration = pairs.penetration
         elastic = pairs.elastic_energy
         dissipation = pairs.dissipation
+        kinematics_work = pairs.kinematics_work
         max_overlap = 0.0
         for p in numba.prange(owner.shape[0]):
             i = owner[p]
@@ -70,6 +72,7 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 arm_out[p, 2] = 0.0
                 elastic[p] = 0.0
                 dissipation[p] = 0.0
+                kinematics_work[p] = 0.0
                 continue
             dist = math.sqrt(dist_sq)
             nx = dx / dist
@@ -95,6 +98,7 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
             fsy = 0.0
             fsz = 0.0
             slip = 0.0
+            extra_work = 0.0
             if FRICTION:
                 # ScGeom::precompute: rotate the history with the frame, then add -k_s v_t dt (Yade).
                 ox = last_normal[p, 0]
@@ -109,11 +113,17 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
                 # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
                 tx, ty, tz = tangential_velocity(velocity, spin, i, j, ri, rj, nx, ny, nz, touch / dist)
+                rotated_x = fsx
+                rotated_y = fsy
+                rotated_z = fsz
                 fsx -= ks * tx * dt
                 fsy -= ks * ty * dt
                 fsz -= ks * tz * dt
                 tan_phi = min(tan_friction[ma], tan_friction[mb])
                 fsx, fsy, fsz, slip = coulomb_cap(fsx, fsy, fsz, normal_force, tan_phi, ks)
+                extra_work = shear_kinematics_work(
+                    velocity, spin, i, j, nx, ny, nz, touch / dist, un, rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt
+                )
                 energy += 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
             shear[p, 0] = fsx
             shear[p, 1] = fsy
@@ -132,6 +142,7 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
             arm_out[p, 2] = nx * fy - ny * fx
             elastic[p] = energy
             dissipation[p] = slip
+            kinematics_work[p] = extra_work
         return max_overlap
 
     return compile_variant(pair_forces, parallel, friction=friction, hertz=hertz_mindlin)

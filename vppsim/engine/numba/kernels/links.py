@@ -12,7 +12,7 @@ import math
 import numba
 
 from vppsim.engine.numba.compile import compile_variant
-from vppsim.engine.numba.laws import rotate_shear, tangential_velocity
+from vppsim.engine.numba.laws import rotate_shear, shear_kinematics_work, tangential_velocity
 
 
 @functools.lru_cache(maxsize=None)
@@ -35,6 +35,7 @@ def make_link_kernel(bending: bool, parallel: bool = True):
         torque_first = links.torque_on_first
         torque_second = links.torque_on_second
         elastic = links.elastic_energy
+        kinematics_work = links.kinematics_work
         dt = params.time_step
         kn_tension = params.link_normal_stiffness
         kn_compression = params.link_normal_stiffness * params.link_compression_factor  # Eq 6
@@ -66,9 +67,18 @@ def make_link_kernel(bending: bool, parallel: bool = True):
             fsx, fsy, fsz = rotate_shear(shear[q, 0], shear[q, 1], shear[q, 2], ox, oy, oz, nx, ny, nz, twist)
             # Yade's avoidGranularRatcheting, as for contacts: translation scaled by (R1+R2)/(R1+R2-u_n) = (R1+R2)/d
             tx, ty, tz = tangential_velocity(velocity, spin, a, b, ra, rb, nx, ny, nz, (ra + rb) / dist)
+            rotated_x = fsx
+            rotated_y = fsy
+            rotated_z = fsz
             fsx -= ks * tx * dt
             fsy -= ks * ty * dt
             fsz -= ks * tz * dt
+            # the contact point sits half the geometric overlap inside each radius (outside for a stretched link)
+            geometric_overlap = ra + rb - dist
+            kinematics_work[q] = shear_kinematics_work(
+                velocity, spin, a, b, nx, ny, nz, (ra + rb) / dist, geometric_overlap,
+                rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
+            )
             shear[q, 0] = fsx
             shear[q, 1] = fsy
             shear[q, 2] = fsz
@@ -82,7 +92,6 @@ def make_link_kernel(bending: bool, parallel: bool = True):
             force_out[q, 0] = fx
             force_out[q, 1] = fy
             force_out[q, 2] = fz
-            geometric_overlap = ra + rb - dist
             arm_a = ra - 0.5 * geometric_overlap
             arm_b = rb - 0.5 * geometric_overlap
             cx = ny * fz - nz * fy
