@@ -83,7 +83,7 @@ CONTACT_CLASSES: dict[str, str] = {
 TRANSIENT_CYCLES = 2
 
 #: Members of an ensemble case without granules: its time step × these factors (no placement to vary).
-ENSEMBLE_STEP_FACTORS: tuple[float, ...] = (1.0, 0.99, 0.98, 0.97, 0.96, 0.95)
+ENSEMBLE_STEP_FACTORS: tuple[float, ...] = (1.0, 0.99, 0.98, 0.97, 0.96)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,8 +108,9 @@ class HardCase:
         return "granules.count=none" not in self.overrides
 
 
-#: Ensemble size of the cases with granules that the half-step test judges.
-ENSEMBLE = 8
+#: Ensemble size of the cases with granules that the half-step test judges (5: t quantile 8.6 at a 1e-3 false
+#: alarm, so the 25 % bound decides where the standard error exceeds 3 %).
+ENSEMBLE = 5
 
 HARD_CASES: tuple[HardCase, ...] = (
     HardCase("reference", members=ENSEMBLE),
@@ -135,12 +136,12 @@ HARD_CASES: tuple[HardCase, ...] = (
     HardCase("single-layer", ("granules.count=7",)),
 )
 
-#: A step the half-step test must reject: 2.2 × the critical estimate, forced (the runtime guard lets it
-#: through: the estimate is conservative, so the run stays bounded; 2.5 × diverges), its twin at 1.1 ×. The
-#: loop is the numerics' (measured on four seeds: E_d −45, −46, −42, −34 % with half the step).
-TOO_COARSE = HardCase(
-    "time-step-2.2-limit", ("numerics.force_time_step=true",), time_step_fraction=2.2, members=ENSEMBLE
-)
+#: A step the suite must reject: 2 × the critical estimate, forced (the runtime guard lets it through: the estimate
+#: is conservative, so the run stays bounded; 2.2 × diverges in the undamped drive), its twin at 1 ×. The numerics
+#: make energy there, and the ledger shows it: residual 92 % and 83 % of the work at seeds 1-2 (their twins 0.86 %,
+#: 1.08 %), while E_d, the drive's work per cycle, moved by −12 % and +6 % only: friction takes up what the step
+#: makes. Three members: each decides alone.
+TOO_COARSE = HardCase("time-step-2-limit", ("numerics.force_time_step=true",), time_step_fraction=2.0, members=3)
 
 
 def ensemble_size(case: HardCase, reduced: bool) -> int:
@@ -214,10 +215,13 @@ class CaseRun:
         return result
 
     def energy_residual_over_work(self) -> float:
-        """max |energy residual| over the run ÷ the work put in (|gravity| + |pressure| + |drive| work at the end)."""
+        """max |energy residual| over the run ÷ the work put in at its largest (max over the samples of |gravity| +
+        |pressure| + |drive| work). Not the work at the end: an elastic envelope returns most of the drive's work
+        each cycle (the empty envelope's drive work swings to 13 mJ and ends at 3 mJ), while the ledger's
+        integration error grows with what it integrated."""
         ds = self.dataset
-        work = sum(abs(float(ds[name].values[-1])) for name in ("gravity_work", "pressure_work", "drive_work"))
-        return float(np.abs(ds["energy_residual"].values).max()) / work
+        work = sum(np.abs(ds[name].values) for name in ("gravity_work", "pressure_work", "drive_work"))
+        return float(np.abs(ds["energy_residual"].values).max()) / float(work.max())
 
     def steady_dissipated_energies(self) -> np.ndarray:
         """Dissipated energy [J] of each drive cycle after the first :data:`TRANSIENT_CYCLES`."""

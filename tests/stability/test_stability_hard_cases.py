@@ -29,13 +29,14 @@ that make it hard; its members run with their half-time-step twins (session cach
 **The time step.** A loop of 40 granules is chaotic: its E_d moves by 10–20 % between granule placements and
 between cycles, so one run and its half-step twin cannot tell a step dependence from noise (the stiff-granule case's
 pairs moved by +16 %, −15 % and −16 % at seeds 1–3 here). An ensemble case (``HardCase.members`` ≥ 3) runs members — granule
-placements (seeds 1–8, shifted with the suite's seed offset), or for the empty envelope time steps 0–5 %
+placements (seeds 1–5, shifted with the suite's seed offset), or for the empty envelope time steps 0–4 %
 shorter — and each member forks into the case's step and half of it after one shared fill. The paired
 differences of the steady E_d (cycles 3–6) decide (:func:`compare_half_step`): the mean change must be within
 the t quantile of a 1e-3 false-alarm probability times its standard error (measured from the members in the
-same run, on the same machine; 14.6 % for the reference case), and within 25 % (hard_cases.HALF_STEP_BOUND). A
-step that does change the loop fails it: :data:`TOO_COARSE` (2.2 × the critical estimate, forced; −42 %) is
-rejected. The collapsing empty envelope is not judged by it: its folds are chaotic without a placement to vary
+same run, on the same machine), and within 25 % (hard_cases.HALF_STEP_BOUND). E_d is the drive's work per cycle,
+and friction takes up energy a bad step makes, so E_d alone is a weak judge of the step: at 2 × the critical
+estimate (:data:`TOO_COARSE`, forced) it moves by −12 % and +6 %, while the ledger's residual reaches 92 % and 83 %
+of the work; the residual bound rejects that step. The collapsing empty envelope is not judged by it: its folds are chaotic without a placement to vary
 (E_d over steps 0–3 % shorter spread by 82 %), so no ensemble of affordable size resolves 25 %. The stiff-granule
 case's ensemble costs 25 s a member (its step is 3 × shorter) and is marked slow; ``make test`` checks its other
 bounds on its first member.
@@ -82,14 +83,17 @@ def load_factor(case, reduced: bool) -> float:
     pressure = max(1.0, spec.loading.underpressure / QUICK.loading.underpressure)
     amplitude = max(1.0, spec.excitation.amplitude / QUICK.excitation.amplitude)
     return pressure * amplitude / (1.0 - spec.granules.radius_spread) ** 2
-RESIDUAL_LIMIT = 0.01  # of the work put in
+
+
+RESIDUAL_LIMIT = 0.01  # of the work put in (CaseRun.energy_residual_over_work)
 #: Where the default step leaves a residual above RESIDUAL_LIMIT, the half step must shrink it by at least this
 #: factor. The ledger books friction per step (Yade's plastic dissipation) while the leapfrog applies the force over
 #: the neighbouring half steps, so every stick-slip transition leaves an error of the order of F_s v dt: a residual
 #: first order in dt (halving the step halves it), which the undamped drive's rattling contacts accumulate. A
-#: missing or double-counted term would not shrink with the step. Measured: the reference's member at seed 1 has
-#: 1.21 % at the default step and 0.68 % at half of it (1.8x); the undamped 400-granule column 0.84 %, 0.67 %,
-#: 0.42 % at 1, 1/2, 1/4 of its step.
+#: missing or double-counted term does not shrink with the step: the work of the shear kinematics, before the
+#: ledger booked it, left the 10 %-strain case at −3.0 %, −2.5 %, −3.0 % of the work at 1, 1/2 and 1/4 of its
+#: step (booked: 0.29 %, 0.53 %). The undamped 400-granule column: 0.84 %, 0.67 %, 0.42 % at 1, 1/2, 1/4 of its
+#: step.
 RESIDUAL_CONVERGENCE = 1.3
 #: numerics.time_step_safety's default, the step RESIDUAL_LIMIT is stated at
 DEFAULT_TIME_STEP_SAFETY = NumericsSpec().time_step_safety
@@ -187,13 +191,17 @@ def test_halving_the_time_step_keeps_the_dissipated_energy(case_runs, case, redu
 
 
 @pytest.mark.xdist_group("stability-reduced-too-coarse")
-def test_a_step_that_changes_the_loop_fails_the_half_step_criterion(case_runs):
-    """The criterion has teeth: at 2.2 × the critical estimate (forced; the run stays bounded) the loop is the
-    numerics', and the comparison rejects it — beyond its noise limit and beyond 25 %."""
+def test_a_step_beyond_the_limit_fails_the_residual_bound(case_runs):
+    """The suite has teeth: at 2 × the critical estimate (forced; the runs stay bounded) every member's ledger
+    residual exceeds the bound a case at that fraction of the limit must keep (1 % × 2 / 0.3), while its twin at
+    the limit keeps it: the numerics make energy that friction then dissipates, which the drive's work per cycle
+    (E_d) alone hides (measured: E_d −12 %, +6 % with half the step; residual 92 %, 83 %)."""
     members = case_runs.ensemble(TOO_COARSE)
     assert all(run.completed for member in members for run in member.runs), describe(TOO_COARSE, members)
-    comparison = compare_half_step(members)
-    assert not comparison.within_noise and not comparison.within_bound, comparison
+    bound = RESIDUAL_LIMIT * TOO_COARSE.time_step_fraction / DEFAULT_TIME_STEP_SAFETY
+    for member in members:
+        assert member.run.energy_residual_over_work() > bound, describe(TOO_COARSE, members)
+        assert member.twin.energy_residual_over_work() < bound / 2.0, describe(TOO_COARSE, members)
 
 
 def test_student_t_quantiles_match_the_tables():
