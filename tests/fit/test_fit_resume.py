@@ -82,3 +82,29 @@ def test_a_killed_calibration_continues_where_it_stopped(measured_loop, tmp_path
             assert f"trial {number}:" in resumed.stderr
     # The finished trials' runs were reused, not run again.
     assert {path: (path / "run.nc").stat().st_mtime_ns for path in run_files} == run_files
+
+
+def test_a_trial_killed_before_all_its_parameters_were_stored_gets_the_missing_ones(tmp_path):
+    """The kill can fall between the storage's writes of an asked trial and its parameters (the CI machine
+    measured it: a resumed calibration found a running trial without ``granules.friction_angle``). The resume
+    gives such a trial the missing values inside their ranges, keeps the stored one, and runs it as it is."""
+    import optuna
+
+    from vppsim.fit.calibrate import _with_every_parameter
+    from vppsim.fit.parameters import ParameterRange
+
+    parameters = (
+        ParameterRange("loading.underpressure", 30e3, 90e3, False),
+        ParameterRange("granules.friction_angle", 0.3, 0.7, False),
+    )
+    study = optuna.create_study(storage=f"sqlite:///{tmp_path / 'calibration.db'}", study_name="resume")
+    partial = study.ask()
+    stored = partial.suggest_float("loading.underpressure", 30e3, 90e3)
+    left_running = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
+    assert [set(trial.params) for trial in left_running] == [{"loading.underpressure"}]
+
+    completed = _with_every_parameter(study, left_running[0], parameters)
+    assert completed.number == partial.number and completed.params["loading.underpressure"] == stored
+    assert 0.3 <= completed.params["granules.friction_angle"] <= 0.7
+    assert completed.state == optuna.trial.TrialState.RUNNING
+    assert _with_every_parameter(study, completed, parameters) is completed

@@ -249,6 +249,20 @@ def _distributions(parameters: Sequence[ParameterRange]) -> dict[str, Any]:
     return {p.field: FloatDistribution(p.low, p.high, log=p.log) for p in parameters}
 
 
+def _with_every_parameter(study: Any, trial: Any, parameters: Sequence[ParameterRange]) -> Any:
+    """``trial``, left running by a killed calibration, with a value for every fitted field. The storage writes an
+    asked trial and its parameters one by one, so a kill between the writes leaves a running trial without some of
+    them; the sampler suggests those now (a value already stored is kept), and the trial runs like any other."""
+    import optuna
+
+    if all(parameter.field in trial.params for parameter in parameters):
+        return trial
+    handle = optuna.trial.Trial(study, trial._trial_id)
+    for parameter in parameters:
+        handle.suggest_float(parameter.field, parameter.low, parameter.high, log=parameter.log)
+    return next(stored for stored in study.get_trials(deepcopy=False) if stored.number == trial.number)
+
+
 def _probe_values(variants: StudyVariants, parameters: Sequence[ParameterRange]) -> tuple[tuple[str, float], ...]:
     """The study's own value of every fitted field, clipped into its range (the range's middle where unset)."""
     return tuple((parameter.field, study_value(variants.base_spec, parameter)) for parameter in parameters)
@@ -519,11 +533,14 @@ def calibrate(
             margin = settings.noise_multiple * floor
             distances = ", ".join(f"{distance:.4g}" for distance in noise_distances)
             report(f"noise floor of the objective: {floor:.4g} (the seeds' distances {distances})")
-            left_running = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
+            distributions = _distributions(settings.parameters)
+            left_running = [
+                _with_every_parameter(study, trial, settings.parameters)
+                for trial in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
+            ]
             for start in range(0, len(left_running), batch):
                 report(f"resuming {len(left_running[start:start + batch])} trial(s) a stopped calibration left running")
                 calibration.run_trials(left_running[start:start + batch], margin)
-            distributions = _distributions(settings.parameters)
             while len(study.trials) < settings.budget:
                 count = min(batch, settings.budget - len(study.trials))
                 calibration.run_trials([study.ask(distributions) for _ in range(count)], margin)
