@@ -131,7 +131,12 @@ def relative_difference(reference: float, other: float) -> float:
 
 
 @pytest.mark.yade
-@pytest.mark.parametrize("underpressure", UNDERPRESSURES)
+@pytest.mark.parametrize(
+    "underpressure",
+    # `make test` compares at the paper's 0.06 MPa; p = 0 (the foil alone holding the packing) is in the slow set,
+    # 9 runs costing 107 s on the CI machine
+    [pytest.param(pressure, marks=pytest.mark.slow) if pressure == 0.0 else pressure for pressure in UNDERPRESSURES],
+)
 def test_reduced_quick_study_loops_agree_between_backends(yade_backend, tmp_path, underpressure):
     """Yade's steady E_d, peak force and friction per cycle inside the prediction interval of Numba's ensemble."""
     overrides = [*REDUCED_SCENE, f"loading.underpressure={underpressure}"]

@@ -82,8 +82,13 @@ CONTACT_CLASSES: dict[str, str] = {
 #: Cycles dropped at the start of the drive before averaging the dissipated energy (the loop settles in).
 TRANSIENT_CYCLES = 2
 
-#: Members of an ensemble case without granules: its time step × these factors (no placement to vary).
-ENSEMBLE_STEP_FACTORS: tuple[float, ...] = (1.0, 0.99, 0.98, 0.97, 0.96)
+#: Members of an ensemble case without granules: its time step × these factors (no placement to vary). Three: the
+#: inflated envelope's standard error was 1.9 % over 6 members, so 25 % stays many of them away.
+ENSEMBLE_STEP_FACTORS: tuple[float, ...] = (1.0, 0.98, 0.96)
+
+#: Drive cycles of a case the half-step test does not judge (fewer than 3 members): the ramp and two cycles at the
+#: full amplitude carry every bound its tests assert (the drive is 80 % of a member's cost).
+BOUNDS_ONLY_CYCLES = 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,9 +98,9 @@ class HardCase:
     ``time_step_fraction``, when set, fixes numerics.time_step to that fraction of the scene's critical step.
     ``members``:
     the size of the case's ensemble (member k: the suite's seed k, or for an envelope without granules the
-    k-th of :data:`ENSEMBLE_STEP_FACTORS`); with 3 or more the half-step test judges the case. The bound tests
-    check every member where the ensemble is cheap, else the first; ``slow_ensemble`` marks an ensemble that
-    costs minutes (the half-step test of the case is then slow)."""
+    k-th of :data:`ENSEMBLE_STEP_FACTORS`); with 3 or more the half-step test judges the case, and the bound tests
+    check every member. ``slow_ensemble`` marks an ensemble that costs minutes: every test of it is slow, and
+    ``make test`` checks the bounds on a bounds-only variant of the case (one member, :data:`BOUNDS_ONLY_CYCLES`)."""
 
     name: str
     overrides: tuple[str, ...] = ()
@@ -117,7 +122,8 @@ HARD_CASES: tuple[HardCase, ...] = (
     HardCase("underpressure-0.09MPa", ("loading.underpressure=0.09e6",)),
     HardCase("underpressure-0.2MPa", ("loading.underpressure=0.2e6",)),
     # Ten times stiffer granules set a 3x shorter step for the whole run: 40 s a member alone on the CI machine.
-    HardCase("granule-E-x10", ("granules.young_modulus=1.0e10",), members=ENSEMBLE, slow_ensemble=True),
+    HardCase("granule-E-x10", ("granules.young_modulus=1.0e10",)),
+    HardCase("granule-E-x10-ensemble", ("granules.young_modulus=1.0e10",), members=ENSEMBLE, slow_ensemble=True),
     # t_f = 0.6 mm < 2 r_kf = 0.8 mm; Eq 6 softens compressed links by alpha = 0.5.
     HardCase("thin-foil-alpha-0.5", ("geometry.foil_thickness=0.0006", "foil.compression_factor=0.5")),
     HardCase("frictionless-granules", ("granules.friction_angle=0.0",)),
@@ -285,6 +291,8 @@ def case_spec(case: HardCase, *, reduced: bool = True, seed: int = 1, extra: tup
     case_overrides = case.overrides
     if not reduced and case.name == "amplitude-10pct":
         case_overrides = ("excitation.amplitude=0.002",)  # 10 % of the quick study's 20 mm
+    if reduced and case.members < 3:
+        case_overrides = case_overrides + (f"excitation.cycles={BOUNDS_ONLY_CYCLES}",)
     overrides = (REDUCED if reduced else ()) + (ONE_THREAD, seed_override(seed)) + case_overrides + extra
     spec = load_spec(QUICK_STUDY, overrides)
     if case.time_step_fraction is not None:
@@ -374,9 +382,8 @@ class CaseRuns:
         return self.members(case, reduced, ensemble_size(case, reduced))
 
     def checked(self, case: HardCase, reduced: bool = True) -> list[Member]:
-        """The members the bound tests check: the ensemble where it is cheap (reduced, not slow), else the first."""
-        cheap = reduced and not case.slow_ensemble
-        return self.members(case, reduced, ensemble_size(case, reduced) if cheap else 1)
+        """The members the bound tests check: the whole ensemble (:func:`ensemble_size`)."""
+        return self.ensemble(case, reduced)
 
 
 #: Probability that the half-step test fails a case whose loop does not depend on the step (two-sided).

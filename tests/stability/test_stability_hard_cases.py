@@ -38,8 +38,9 @@ and friction takes up energy a bad step makes, so E_d alone is a weak judge of t
 estimate (:data:`TOO_COARSE`, forced) it moves by −12 % and +6 %, while the ledger's residual reaches 92 % and 83 %
 of the work; the residual bound rejects that step. The collapsing empty envelope is not judged by it: its folds are chaotic without a placement to vary
 (E_d over steps 0–3 % shorter spread by 82 %), so no ensemble of affordable size resolves 25 %. The stiff-granule
-case's ensemble costs 25 s a member (its step is 3 × shorter) and is marked slow; ``make test`` checks its other
-bounds on its first member.
+case's ensemble costs 25 s a member (its step is 3 × shorter) and is marked slow; ``make test`` checks its bounds
+on a bounds-only variant. A case the half-step test does not judge (one member) drives 3 cycles, the ramp and two
+at full amplitude (hard_cases.BOUNDS_ONLY_CYCLES): its bounds need no steady E_d.
 """
 
 from __future__ import annotations
@@ -109,8 +110,10 @@ def _cases(test: str) -> list:
             half_step = test == "time-step"
             if half_step and ensemble_size(case, reduced) < 3:
                 continue
+            if not reduced and case.slow_ensemble:
+                continue  # at full size the case runs once, as its bounds-only variant
             marks = [pytest.mark.xdist_group(f"stability-{size}-{case.name}")]
-            if not reduced or (half_step and case.slow_ensemble):
+            if not reduced or case.slow_ensemble:
                 marks.append(pytest.mark.slow)
             parameters.append(pytest.param(case, reduced, id=f"{size}-{case.name}", marks=marks))
     return parameters
