@@ -77,8 +77,10 @@ def test_a_killed_calibration_continues_where_it_stopped(measured_loop, tmp_path
         assert after[number] == trial  # kept as it was: same values, same runs
         assert f"trial {number}:" not in resumed.stderr  # and not evaluated again
     for number, trial in before.items():
-        if trial[0] == "RUNNING":  # left running by the kill: evaluated with the values it had been given
-            assert after[number][1] == trial[1]
+        if trial[0] == "RUNNING":  # left running by the kill: evaluated with the values it had been given (the
+            # kill may fall before some were stored: those are suggested on resume)
+            assert trial[1].items() <= after[number][1].items()
+            assert set(after[number][1]) == {"granules.friction_angle", "loading.underpressure"}
             assert f"trial {number}:" in resumed.stderr
     # The finished trials' runs were reused, not run again.
     assert {path: (path / "run.nc").stat().st_mtime_ns for path in run_files} == run_files
