@@ -222,3 +222,42 @@ def test_free_flight_is_an_exact_parabola(scenes, naive):
     mass = scene.masses[0]
     drop = expected_position[2] - start[0, 2]
     assert sim.ledger().gravity_work == pytest.approx(-mass * GRAVITY * drop, rel=1e-12)
+
+
+@pytest.mark.parametrize("overlap_ratio", [1e-4, 1e-3, 1e-2])
+def test_hertz_mindlin_sphere_pressed_on_a_plate(scenes, overlap_ratio):
+    """A Hertz-Mindlin sphere held u_n into a plate of another material: F_n = 4/3 E* √R u_n^1.5 with
+    1/E* = (1 − ν_s²)/E_s + (1 − ν_w²)/E_w (Hertz, sphere on a half-space), its stored energy 2/5 F_n u_n, and
+    one sideways step from a fresh contact gives |F_s| = K_so √u_n α |v| dt, K_so = 2 √(4R) G/(2 − ν) with
+    the mean shear modulus and Poisson ratio (Mindlin, as Yade's MindlinPhys), α = 2R/(2R − u_n); all to 1e-6."""
+    radius = scenes.RADIUS
+    young, poisson, young_wall, poisson_wall = 1.0e9, 0.25, 3.0e9, 0.35
+    overlap = overlap_ratio * radius
+    speed, dt = 1.0e-3, 1.0e-8  # sideways, m/s; the step moves the sphere 1e-11 m
+    scene = scenes.granular_scene(
+        np.array([[0.0, 0.0, radius - overlap]]),
+        radius,
+        young_modulus=young,
+        poisson_ratio=poisson,
+        friction_angle=0.5,
+        planes=[scenes.plane(0.0, young_modulus=young_wall, poisson_ratio=poisson_wall, friction_angle=0.5)],
+        velocities=np.array([[speed, 0.0, 0.0]]),
+        hertz_mindlin=True,
+    )
+    scene = dataclasses.replace(scene, masses=np.array([scenes.HEAVY]))
+    sim = scenes.simulation(scene, dt)
+    sim.advance(1)
+    e_star = 1.0 / ((1.0 - poisson**2) / young + (1.0 - poisson_wall**2) / young_wall)
+    normal_force = 4.0 / 3.0 * e_star * math.sqrt(radius) * overlap**1.5
+    shear_modulus = 0.5 * (young / (2.0 * (1.0 + poisson)) + young_wall / (2.0 * (1.0 + poisson_wall)))
+    shear_coefficient = 2.0 * math.sqrt(4.0 * radius) * shear_modulus / (2.0 - 0.5 * (poisson + poisson_wall))
+    alpha = 2.0 * radius / (2.0 * radius - overlap)
+    shear_force = shear_coefficient * math.sqrt(overlap) * alpha * speed * dt
+    force = sim.walls.force_on_particle[0, 0]
+    print(f"Hertz on a plate, u_n/R = {overlap_ratio:g}: F_n {force[2]:.9e} vs {normal_force:.9e} N")
+    assert force[2] == pytest.approx(normal_force, rel=1e-6)
+    assert sim.walls.elastic_energy[0, 0] == pytest.approx(
+        0.4 * normal_force * overlap + 0.5 * shear_force**2 / (shear_coefficient * math.sqrt(overlap)), rel=1e-6
+    )
+    assert force[0] == pytest.approx(-shear_force, rel=1e-6)  # the plate resists the sliding (force along -x)
+    assert abs(force[1]) < 1e-12 * normal_force

@@ -25,15 +25,52 @@ def linear_stiffness(young_a, radius_a, ratio_a, young_b, radius_b, ratio_b):
 
 
 @numba.njit(inline="always", cache=True)
-def hertz_coefficients(young_a, radius_a, poisson_a, young_b, radius_b, poisson_b):
-    """Yade Ip2_FrictMat_FrictMat_MindlinPhys: F_n = K_no u_n^1.5, k_s = K_so sqrt(u_n)."""
+def hertz_coefficients(young_a, poisson_a, young_b, poisson_b, hertz_radius):
+    """Yade Ip2_FrictMat_FrictMat_MindlinPhys: F_n = K_no u_n^1.5, k_s = K_so sqrt(u_n), with the effective
+    radius R* = ``hertz_radius`` (R_a R_b / (R_a + R_b) for a pair, R for a sphere on a plane)."""
     e_star = young_a * young_b / ((1.0 - poisson_a**2) * young_b + (1.0 - poisson_b**2) * young_a)
-    r_star = radius_a * radius_b / (radius_a + radius_b)
     g_mean = 0.5 * (young_a / (2.0 * (1.0 + poisson_a)) + young_b / (2.0 * (1.0 + poisson_b)))
     poisson_mean = 0.5 * (poisson_a + poisson_b)
-    kno = 4.0 / 3.0 * e_star * math.sqrt(r_star)
-    kso = 2.0 * math.sqrt(4.0 * r_star) * g_mean / (2.0 - poisson_mean)
+    kno = 4.0 / 3.0 * e_star * math.sqrt(hertz_radius)
+    kso = 2.0 * math.sqrt(4.0 * hertz_radius) * g_mean / (2.0 - poisson_mean)
     return kno, kso
+
+
+@numba.njit(inline="always", cache=True)
+def contact_coefficients(hertz, young_a, ratio_a, radius_a, young_b, ratio_b, radius_b, hertz_radius):
+    """The normal and shear coefficients of the contact law: (k_n, k_s) of the linear law, (K_no, K_so) of
+    Hertz-Mindlin (``hertz``). The linear law takes the two radii (a wall gets the sphere's, Yade's
+    convention), Hertz-Mindlin the effective radius R*."""
+    if hertz:
+        return hertz_coefficients(young_a, ratio_a, young_b, ratio_b, hertz_radius)
+    return linear_stiffness(young_a, radius_a, ratio_a, young_b, radius_b, ratio_b)
+
+
+@numba.njit(inline="always", cache=True)
+def contact_force(hertz, friction, overlap, normal_coefficient, shear_coefficient, tan_friction, fx, fy, fz, vx, vy, vz, dt):
+    """One step of the contact law for a touching contact (u_n = ``overlap`` > 0), used by pairs and walls alike.
+
+    Normal slot: linear F_n = k_n u_n, or Hertz F_n = K_no u_n^1.5 (the shear stiffness then K_so sqrt(u_n)).
+    Tangential slot (``friction``): the rotated shear history ``f*`` incremented by -k_s v_t dt (``v*``: the
+    tangential velocity the spring sees) and capped at F_n tan φ; without friction the shear force is 0.
+    Returns (F_n, F_s x, y, z, slip dissipation [J], elastic energy [J])."""
+    if hertz:
+        root = math.sqrt(overlap)
+        normal_force = normal_coefficient * overlap * root
+        ks = shear_coefficient * root
+        energy = 0.4 * normal_force * overlap
+    else:
+        normal_force = normal_coefficient * overlap
+        ks = shear_coefficient
+        energy = 0.5 * normal_force * overlap
+    if not friction:
+        return normal_force, 0.0, 0.0, 0.0, 0.0, energy
+    fx -= ks * vx * dt
+    fy -= ks * vy * dt
+    fz -= ks * vz * dt
+    fx, fy, fz, slip = coulomb_cap(fx, fy, fz, normal_force, tan_friction, ks)
+    energy += 0.5 * (fx * fx + fy * fy + fz * fz) / ks
+    return normal_force, fx, fy, fz, slip, energy
 
 
 @numba.njit(inline="always", cache=True)
@@ -73,23 +110,32 @@ def coulomb_cap(fx, fy, fz, normal_force, tan_friction, ks):
 
 
 @numba.njit(inline="always", cache=True)
-def shear_kinematics_work(velocity, spin, a, b, nx, ny, nz, alpha, overlap, old_x, old_y, old_z, fx, fy, fz, dt):
-    """Work [J] the shear force of a sphere pair puts into the bodies over a step beyond what its spring books.
+def shear_kinematics_work(alpha, overlap, dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, old_x, old_y, old_z, fx, fy, fz, dt):
+    """Work [J] the shear force of a contact puts into the bodies over a step beyond what its spring books.
 
     The spring is incremented with Yade's ratcheting-free velocity (:func:`tangential_velocity`: translation x
     alpha, spin at the full radii) while the force acts at the contact point, u_n / 2 inside each radius (the
     torque arm). The bodies gain F̄_s · v_contact dt and the spring (with its slip) takes F̄_s · v_spring dt, so
-    the model puts in F̄_s · (v_contact − v_spring) dt, v_contact − v_spring = (1 − alpha)(v_b − v_a) +
-    (u_n / 2)(ω_a + ω_b) × n. F̄_s is the mean of the rotated old shear force (old_*) and the new one (f*)."""
+    the model puts in F̄_s · (v_contact − v_spring) dt, v_contact − v_spring = (1 − alpha) dv + (u_n / 2) w × n,
+    with dv = v_b − v_a the relative velocity and w = ω_a + ω_b the summed spin (a wall: its velocity, no spin).
+    F̄_s is the mean of the rotated old shear force (old_*) and the new one (f*)."""
     ca = 1.0 - alpha
     half = 0.5 * overlap
-    wx = spin[a, 0] + spin[b, 0]
-    wy = spin[a, 1] + spin[b, 1]
-    wz = spin[a, 2] + spin[b, 2]
-    dvx = ca * (velocity[b, 0] - velocity[a, 0]) + half * (wy * nz - wz * ny)
-    dvy = ca * (velocity[b, 1] - velocity[a, 1]) + half * (wz * nx - wx * nz)
-    dvz = ca * (velocity[b, 2] - velocity[a, 2]) + half * (wx * ny - wy * nx)
-    return 0.5 * ((old_x + fx) * dvx + (old_y + fy) * dvy + (old_z + fz) * dvz) * dt
+    ux = ca * dvx + half * (wy * nz - wz * ny)
+    uy = ca * dvy + half * (wz * nx - wx * nz)
+    uz = ca * dvz + half * (wx * ny - wy * nx)
+    return 0.5 * ((old_x + fx) * ux + (old_y + fy) * uy + (old_z + fz) * uz) * dt
+
+
+@numba.njit(inline="always", cache=True)
+def pair_shear_kinematics_work(velocity, spin, a, b, nx, ny, nz, alpha, overlap, old_x, old_y, old_z, fx, fy, fz, dt):
+    """:func:`shear_kinematics_work` of bodies a and b, read from the velocity and spin arrays."""
+    return shear_kinematics_work(
+        alpha, overlap,
+        velocity[b, 0] - velocity[a, 0], velocity[b, 1] - velocity[a, 1], velocity[b, 2] - velocity[a, 2],
+        spin[a, 0] + spin[b, 0], spin[a, 1] + spin[b, 1], spin[a, 2] + spin[b, 2],
+        nx, ny, nz, old_x, old_y, old_z, fx, fy, fz, dt,
+    )
 
 
 @numba.njit(inline="always", cache=True)

@@ -11,6 +11,7 @@ import math
 import numba
 import numpy as np
 
+from vppsim.engine.numba.kernels.contacts import pair_coefficients
 from vppsim.engine.numba.state import Pairs
 
 FREE = 0
@@ -175,6 +176,9 @@ def empty_pairs(n_particles: int) -> Pairs:
         owner=np.zeros(0, dtype=np.int32),
         by_other_start=np.zeros(n_particles + 1, dtype=np.int64),
         by_other_pair=np.zeros(0, dtype=np.int64),
+        normal_coefficient=np.zeros(0),
+        shear_coefficient=np.zeros(0),
+        tan_friction=np.zeros(0),
         shear_force=zero3,
         normal=zero3.copy(),
         force_on_owner=zero3.copy(),
@@ -186,9 +190,16 @@ def empty_pairs(n_particles: int) -> Pairs:
     )
 
 
-def build_pairs(position, radius, motion, partners, skin: float, previous: Pairs | None = None) -> Pairs:
-    """Build the Verlet half list for the current positions, carrying shear history from ``previous``."""
-    row_start, other, owner, by_other_start, by_other_pair = _build(position, radius, motion, partners, skin)
+def build_pairs(bodies, materials, partners, skin: float, hertz: bool, previous: Pairs | None = None) -> Pairs:
+    """Build the Verlet half list for the bodies' current positions (``bodies``: state.Bodies), with the contact
+    law's per-pair constants (``hertz``: Hertz-Mindlin coefficients, else linear stiffnesses), carrying shear
+    history from ``previous``."""
+    radius = bodies.radius
+    row_start, other, owner, by_other_start, by_other_pair = _build(bodies.position, radius, bodies.motion, partners, skin)
+    normal_coefficient, shear_coefficient, tan_friction = pair_coefficients(
+        hertz, owner, other, radius, bodies.material, materials.young_modulus, materials.poisson_ratio,
+        materials.tan_friction,
+    )
     n_pairs = other.shape[0]
     shear = np.zeros((n_pairs, 3))
     normal = np.zeros((n_pairs, 3))
@@ -212,6 +223,9 @@ def build_pairs(position, radius, motion, partners, skin: float, previous: Pairs
         owner=owner,
         by_other_start=by_other_start,
         by_other_pair=by_other_pair,
+        normal_coefficient=normal_coefficient,
+        shear_coefficient=shear_coefficient,
+        tan_friction=tan_friction,
         shear_force=shear,
         normal=normal,
         force_on_owner=np.zeros((n_pairs, 3)),

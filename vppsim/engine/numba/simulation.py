@@ -94,7 +94,10 @@ class Simulation:
         return self.params.time_step
 
     def set_effects(self, effects: EffectSet) -> None:
-        """Switch the compiled step (e.g. gravity only while filling); the state carries over unchanged."""
+        """Switch the compiled step (e.g. gravity only while filling); the state carries over unchanged (another
+        contact law rebuilds the neighbour list, which holds the law's per-pair constants)."""
+        if effects.hertz_mindlin != self.effects.hertz_mindlin:
+            self._needs_rebuild = True
         self.effects = effects
 
     def set_numerics(self, granule_mass_scaling: float, foil_mass_scaling: float, local_damping: float,
@@ -178,7 +181,9 @@ class Simulation:
     def _rebuild(self) -> None:
         b = self.bodies
         if self.effects.granular_contact:
-            self.pairs = build_pairs(b.position, b.radius, b.motion, self.links.partners, self.params.skin, self.pairs)
+            self.pairs = build_pairs(
+                b, self.materials, self.links.partners, self.params.skin, self.effects.hertz_mindlin, self.pairs
+            )
         b.reference_position[:] = b.position
         self.neighbour_builds += 1
         self._needs_rebuild = False

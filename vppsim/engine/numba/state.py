@@ -60,6 +60,9 @@ class Pairs(NamedTuple):
     owner: np.ndarray  # (P,) int32 i of each pair
     by_other_start: np.ndarray  # (N+1,) int64 CSR of the pairs in which a particle is j
     by_other_pair: np.ndarray  # (P,) int64 pair indices, grouped by j
+    normal_coefficient: np.ndarray  # (P,) the law's k_n [N/m] (linear) or K_no [N/m^1.5] (Hertz), set at the build
+    shear_coefficient: np.ndarray  # (P,) k_s [N/m] (linear) or K_so [N/m^1.5] (Hertz), set at the build
+    tan_friction: np.ndarray  # (P,) tan φ of the pair (the smaller of the two materials'), set at the build
     shear_force: np.ndarray  # (P, 3) N, Yade's incrementally updated shear force (history)
     normal: np.ndarray  # (P, 3) contact normal of the last step (history, for the frame rotation)
     force_on_owner: np.ndarray  # (P, 3) N, output of the step

@@ -52,6 +52,7 @@ def build_advance(effects: EffectSet, parallel: bool = True):
             cylinder=effects.cylinder_wall or effects.fill_tube,
             membrane=effects.fill_membrane,
             friction=effects.friction,
+            hertz_mindlin=effects.hertz_mindlin,
             gravity=effects.gravity,
             damping=effects.local_damping,
             drive=effects.drive,
@@ -70,7 +71,7 @@ def build_advance(effects: EffectSet, parallel: bool = True):
         for step in range(max_steps):
             t = controls.time + step * dt
             if CONTACTS:
-                max_overlap = pair_forces(bodies, materials, pairs, dt)
+                max_overlap = pair_forces(bodies, pairs, dt)
             if LINKS:
                 link_forces(bodies, links, params)
             if PRESSURE:

@@ -12,7 +12,7 @@ import math
 import numba
 
 from vppsim.engine.numba.compile import compile_variant
-from vppsim.engine.numba.laws import coulomb_cap, linear_stiffness, rotate_shear
+from vppsim.engine.numba.laws import contact_coefficients, contact_force, rotate_shear, shear_kinematics_work
 
 FREE = 0
 FIXED = 1
@@ -40,6 +40,7 @@ def make_body_kernel(
     cylinder: bool,
     membrane: bool,
     friction: bool,
+    hertz_mindlin: bool,
     gravity: bool,
     damping: bool,
     drive: bool,
@@ -57,6 +58,7 @@ def make_body_kernel(
     CYLINDER = cylinder
     MEMBRANE = membrane
     FRICTION = friction
+    HERTZ = hertz_mindlin
     GRAVITY = gravity
     DAMPING = damping
     DRIVE = drive
@@ -82,7 +84,7 @@ def make_body_kernel(
         drive_work = bodies.drive_work
         pressure_work = bodies.pressure_work
         gravity_work = bodies.gravity_work
-        shear_kinematics_work = bodies.shear_kinematics_work
+        kinematics_work_of_body = bodies.shear_kinematics_work
         young = materials.young_modulus
         ratio = materials.poisson_ratio
         tan_friction = materials.tan_friction
@@ -250,46 +252,48 @@ def make_body_kernel(
                         wall_elastic[a, w] = 0.0
                         continue
                     max_wall_overlap = max(max_wall_overlap, un / ra)
-                    # walls use the sphere radius on both sides (Yade's convention)
-                    kn, ks = linear_stiffness(young[ma], ra, ratio[ma], e_wall, ra, nu_wall)
-                    normal_force = kn * un
-                    energy = 0.5 * kn * un * un
-                    fsx = 0.0
-                    fsy = 0.0
-                    fsz = 0.0
+                    # the linear law: the sphere radius on both sides (Yade's convention); Hertz: a sphere on a
+                    # flat, R* = R (the cylinder's curvature, R_c >> R, is neglected)
+                    normal_coefficient, shear_coefficient = contact_coefficients(
+                        HERTZ, young[ma], ratio[ma], ra, e_wall, nu_wall, ra, ra
+                    )
+                    rotated_x = 0.0
+                    rotated_y = 0.0
+                    rotated_z = 0.0
+                    vtx = 0.0
+                    vty = 0.0
+                    vtz = 0.0
+                    alpha = 1.0
                     if FRICTION:
+                        # Yade's Ig2_Wall_Sphere_ScGeom avoids ratcheting too: translation x 2R/(2R - u_n)
+                        alpha = 2.0 * ra / (2.0 * ra - un)
                         ox = wall_last_normal[a, w, 0]
                         oy = wall_last_normal[a, w, 1]
                         oz = wall_last_normal[a, w, 2]
                         twist = 0.5 * dt * (ox * spin[a, 0] + oy * spin[a, 1] + oz * spin[a, 2])
-                        fsx, fsy, fsz = rotate_shear(
+                        rotated_x, rotated_y, rotated_z = rotate_shear(
                             wall_shear[a, w, 0], wall_shear[a, w, 1], wall_shear[a, w, 2], ox, oy, oz, nx, ny, nz, twist
                         )
-                        rotated_x = fsx
-                        rotated_y = fsy
-                        rotated_z = fsz
-                        # Yade's Ig2_Wall_Sphere_ScGeom avoids ratcheting too: translation x 2R/(2R - u_n)
-                        alpha = 2.0 * ra / (2.0 * ra - un)
                         vx = -alpha * velocity[a, 0] - ra * (spin[a, 1] * nz - spin[a, 2] * ny)
                         vy = -alpha * velocity[a, 1] - ra * (spin[a, 2] * nx - spin[a, 0] * nz)
                         vz = alpha * (wall_vz - velocity[a, 2]) - ra * (spin[a, 0] * ny - spin[a, 1] * nx)
                         vn = vx * nx + vy * ny + vz * nz
-                        fsx -= ks * (vx - vn * nx) * dt
-                        fsy -= ks * (vy - vn * ny) * dt
-                        fsz -= ks * (vz - vn * nz) * dt
-                        fsx, fsy, fsz, slip_wall = coulomb_cap(
-                            fsx, fsy, fsz, normal_force, min(tan_friction[ma], tan_wall), ks
-                        )
+                        vtx = vx - vn * nx
+                        vty = vy - vn * ny
+                        vtz = vz - vn * nz
+                    normal_force, fsx, fsy, fsz, slip_wall, energy = contact_force(
+                        HERTZ, FRICTION, un, normal_coefficient, shear_coefficient, min(tan_friction[ma], tan_wall),
+                        rotated_x, rotated_y, rotated_z, vtx, vty, vtz, dt,
+                    )
+                    if FRICTION:
                         friction_dissipation[a] += slip_wall
-                        # laws.shear_kinematics_work with the particle as body a and the wall as b (velocity wall_vz, no spin)
-                        ca = 1.0 - alpha
-                        half = 0.5 * un
-                        extra_work += 0.5 * dt * (
-                            (rotated_x + fsx) * (-ca * velocity[a, 0] + half * (spin[a, 1] * nz - spin[a, 2] * ny))
-                            + (rotated_y + fsy) * (-ca * velocity[a, 1] + half * (spin[a, 2] * nx - spin[a, 0] * nz))
-                            + (rotated_z + fsz) * (ca * (wall_vz - velocity[a, 2]) + half * (spin[a, 0] * ny - spin[a, 1] * nx))
+                        # the particle is body a, the wall body b (velocity wall_vz along z, no spin); the whole
+                        # work goes to the particle (a wall is not a body)
+                        extra_work += shear_kinematics_work(
+                            alpha, un, -velocity[a, 0], -velocity[a, 1], wall_vz - velocity[a, 2],
+                            spin[a, 0], spin[a, 1], spin[a, 2], nx, ny, nz,
+                            rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
                         )
-                        energy += 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
                     wall_shear[a, w, 0] = fsx
                     wall_shear[a, w, 1] = fsy
                     wall_shear[a, w, 2] = fsz
@@ -313,7 +317,7 @@ def make_body_kernel(
                     tz += arm * (nx * wfy - ny * wfx)
                     if DRIVE and w < n_planes and wall_motion[w] == DRIVEN:
                         plate_fz += wfz
-            shear_kinematics_work[a] += extra_work
+            kinematics_work_of_body[a] += extra_work
             fx += pfx
             fy += pfy
             fz += pfz
@@ -412,6 +416,7 @@ def make_body_kernel(
         cylinder=cylinder,
         membrane=membrane,
         friction=friction,
+        hertz=hertz_mindlin,
         gravity=gravity,
         damping=damping,
         drive=drive,

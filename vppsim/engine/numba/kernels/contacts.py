@@ -6,38 +6,60 @@ import functools
 import math
 
 import numba
+import numpy as np
 
 from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.laws import (
-    coulomb_cap,
-    hertz_coefficients,
-    linear_stiffness,
+    contact_coefficients,
+    contact_force,
+    pair_shear_kinematics_work,
     rotate_shear,
-    shear_kinematics_work,
     tangential_velocity,
 )
 
 
+@numba.njit(cache=True)
+def pair_coefficients(hertz, owner, other, radius, material, young, ratio, tan_friction):
+    """Per-pair constants of the contact law, computed when the neighbour list is built: the normal and shear
+    coefficients (:func:`laws.contact_coefficients`) and tan φ = min of the two materials'. Shapes (P,)."""
+    n_pairs = owner.shape[0]
+    normal_coefficient = np.empty(n_pairs)
+    shear_coefficient = np.empty(n_pairs)
+    pair_tan = np.empty(n_pairs)
+    for p in range(n_pairs):
+        i = owner[p]
+        j = other[p]
+        ma = material[i]
+        mb = material[j]
+        ri = radius[i]
+        rj = radius[j]
+        normal_coefficient[p], shear_coefficient[p] = contact_coefficients(
+            hertz, young[ma], ratio[ma], ri, young[mb], ratio[mb], rj, ri * rj / (ri + rj)
+        )
+        pair_tan[p] = min(tan_friction[ma], tan_friction[mb])
+    return normal_coefficient, shear_coefficient, pair_tan
+
+
 @functools.lru_cache(maxsize=None)
 def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True):
-    """Return ``pair_forces(bodies, materials, pairs, dt) -> max overlap ratio`` for the given flags.
+    """Return ``pair_forces(bodies, pairs, dt) -> max overlap ratio`` for the given flags.
 
-    One prange over pairs; each pair writes only its own slots (history and outputs), so no races.
+    One prange over pairs; each pair writes only its own slots (history and outputs), so no races. The law's
+    constants come with the list (:func:`pair_coefficients`).
     """
     FRICTION = friction
     HERTZ = hertz_mindlin
 
-    def pair_forces(bodies, materials, pairs, dt):
+    def pair_forces(bodies, pairs, dt):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
         radius = bodies.radius
-        material = bodies.material
-        young = materials.young_modulus
-        ratio = materials.poisson_ratio
-        tan_friction = materials.tan_friction
         owner = pairs.owner
         other = pairs.other
+        normal_coefficient = pairs.normal_coefficient
+        shear_coefficient = pairs.shear_coefficient
+        tan_friction = pairs.tan_friction
         shear = pairs.shear_force
         last_normal = pairs.normal
         force_out = pairs.force_on_owner
@@ -53,7 +75,9 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
             dx = position[j, 0] - position[i, 0]
             dy = position[j, 1] - position[i, 1]
             dz = position[j, 2] - position[i, 2]
-            touch = radius[i] + radius[j]
+            ri = radius[i]
+            rj = radius[j]
+            touch = ri + rj
             dist_sq = dx * dx + dy * dy + dz * dz
             if dist_sq >= touch * touch:
                 was_touching = penetration[p] > 0.0
@@ -75,56 +99,43 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 kinematics_work[p] = 0.0
                 continue
             dist = math.sqrt(dist_sq)
-            nx = dx / dist
-            ny = dy / dist
-            nz = dz / dist
+            inv_dist = 1.0 / dist
+            nx = dx * inv_dist
+            ny = dy * inv_dist
+            nz = dz * inv_dist
             un = touch - dist
             penetration[p] = un
-            ratio_ij = un / min(radius[i], radius[j])
-            max_overlap = max(max_overlap, ratio_ij)
-            ma = material[i]
-            mb = material[j]
-            if HERTZ:
-                kno, kso = hertz_coefficients(young[ma], radius[i], ratio[ma], young[mb], radius[j], ratio[mb])
-                root = math.sqrt(un)
-                normal_force = kno * un * root
-                ks = kso * root
-                energy = 0.4 * kno * un * un * root
-            else:
-                kn, ks = linear_stiffness(young[ma], radius[i], ratio[ma], young[mb], radius[j], ratio[mb])
-                normal_force = kn * un
-                energy = 0.5 * kn * un * un
-            fsx = 0.0
-            fsy = 0.0
-            fsz = 0.0
-            slip = 0.0
-            extra_work = 0.0
+            max_overlap = max(max_overlap, un / min(ri, rj))
+            rotated_x = 0.0
+            rotated_y = 0.0
+            rotated_z = 0.0
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            alpha = touch * inv_dist
             if FRICTION:
-                # ScGeom::precompute: rotate the history with the frame, then add -k_s v_t dt (Yade).
+                # ScGeom::precompute: rotate the history with the frame (Yade)
                 ox = last_normal[p, 0]
                 oy = last_normal[p, 1]
                 oz = last_normal[p, 2]
                 twist = 0.5 * dt * (
                     ox * (spin[i, 0] + spin[j, 0]) + oy * (spin[i, 1] + spin[j, 1]) + oz * (spin[i, 2] + spin[j, 2])
                 )
-                fsx, fsy, fsz = rotate_shear(shear[p, 0], shear[p, 1], shear[p, 2], ox, oy, oz, nx, ny, nz, twist)
-                ri = radius[i]
-                rj = radius[j]
+                rotated_x, rotated_y, rotated_z = rotate_shear(
+                    shear[p, 0], shear[p, 1], shear[p, 2], ox, oy, oz, nx, ny, nz, twist
+                )
                 # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
                 # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
-                tx, ty, tz = tangential_velocity(velocity, spin, i, j, ri, rj, nx, ny, nz, touch / dist)
-                rotated_x = fsx
-                rotated_y = fsy
-                rotated_z = fsz
-                fsx -= ks * tx * dt
-                fsy -= ks * ty * dt
-                fsz -= ks * tz * dt
-                tan_phi = min(tan_friction[ma], tan_friction[mb])
-                fsx, fsy, fsz, slip = coulomb_cap(fsx, fsy, fsz, normal_force, tan_phi, ks)
-                extra_work = shear_kinematics_work(
-                    velocity, spin, i, j, nx, ny, nz, touch / dist, un, rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt
+                tx, ty, tz = tangential_velocity(velocity, spin, i, j, ri, rj, nx, ny, nz, alpha)
+            normal_force, fsx, fsy, fsz, slip, energy = contact_force(
+                HERTZ, FRICTION, un, normal_coefficient[p], shear_coefficient[p], tan_friction[p],
+                rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,
+            )
+            extra_work = 0.0
+            if FRICTION:
+                extra_work = pair_shear_kinematics_work(
+                    velocity, spin, i, j, nx, ny, nz, alpha, un, rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt
                 )
-                energy += 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
             shear[p, 0] = fsx
             shear[p, 1] = fsy
             shear[p, 2] = fsz
@@ -146,4 +157,3 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
         return max_overlap
 
     return compile_variant(pair_forces, parallel, friction=friction, hertz=hertz_mindlin)
-

@@ -12,7 +12,7 @@ import math
 import numba
 
 from vppsim.engine.numba.compile import compile_variant
-from vppsim.engine.numba.laws import rotate_shear, shear_kinematics_work, tangential_velocity
+from vppsim.engine.numba.laws import pair_shear_kinematics_work, rotate_shear, tangential_velocity
 
 
 @functools.lru_cache(maxsize=None)
@@ -75,7 +75,7 @@ def make_link_kernel(bending: bool, parallel: bool = True):
             fsz -= ks * tz * dt
             # the contact point sits half the geometric overlap inside each radius (outside for a stretched link)
             geometric_overlap = ra + rb - dist
-            kinematics_work[q] = shear_kinematics_work(
+            kinematics_work[q] = pair_shear_kinematics_work(
                 velocity, spin, a, b, nx, ny, nz, (ra + rb) / dist, geometric_overlap,
                 rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
             )
