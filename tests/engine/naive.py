@@ -288,3 +288,58 @@ def free_flight(position, velocity, gravity_z, time_step, n_steps) -> tuple[np.n
         position + velocity * t + gravity * time_step**2 * n_steps * (n_steps + 1) / 2.0,
         velocity + gravity * t,
     )
+
+
+@dataclasses.dataclass
+class LinkHistory:
+    """What a foil link remembers: shear force (N), bending moment (N m), and the normal of the last step."""
+
+    shear: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    moment: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    normal: np.ndarray | None = None
+
+
+def foil_link(position, velocity, spin, radius, a, b, rest_length, history: LinkHistory, kn_tension, kn_compression,
+              ks, kr, time_step):
+    """One step of the foil link (a, b): (force on a, torque on a, torque on b, stored energy, shear-kinematics
+    work); updates ``history``.
+
+    Normal force k_n (L_0 − d), k_n = ``kn_compression`` when shorter than the rest length (Eq 6); the shear force
+    carried with the frame like a contact's and incremented by −k_s v_t dt with Yade's ratcheting-free velocity
+    (translation × (R_a + R_b)/d, spin at the full radii), never capped; with ``kr`` > 0 a bending moment
+    incremented by −k_r (ω_b − ω_a)_t dt. The torque arms are R − (R_a + R_b − d)/2; the moment acts −M on a, +M
+    on b. The shear-kinematics work is F̄_s · [(1 − α)(v_b − v_a) + (overlap/2)(ω_a + ω_b) × n] dt.
+    """
+    branch = position[b] - position[a]
+    distance = float(np.linalg.norm(branch))
+    normal = branch / distance
+    stretch = rest_length - distance
+    kn = kn_compression if stretch > 0.0 else kn_tension
+    old_normal = normal if history.normal is None else history.normal
+    spin_sum = spin[a] + spin[b]
+    twist = 0.5 * time_step * float(np.dot(old_normal, spin_sum))
+    rotated = rotate_shear(history.shear, old_normal, normal, twist)
+    alpha = (radius[a] + radius[b]) / distance
+    relative = (
+        alpha * (velocity[b] - velocity[a])
+        - np.cross(spin[b], radius[b] * normal)
+        - np.cross(spin[a], radius[a] * normal)
+    )
+    tangential = relative - np.dot(relative, normal) * normal
+    shear = rotated - ks * tangential * time_step
+    overlap = radius[a] + radius[b] - distance
+    slip_velocity = (1.0 - alpha) * (velocity[b] - velocity[a]) + 0.5 * overlap * np.cross(spin_sum, normal)
+    kinematics_work = 0.5 * float(np.dot(rotated + shear, slip_velocity)) * time_step
+    force = -(kn * stretch * normal + shear)
+    energy = 0.5 * kn * stretch**2 + 0.5 * float(np.dot(shear, shear)) / ks
+    moment = np.zeros(3)
+    if kr > 0.0:
+        moment = rotate_shear(history.moment, old_normal, normal, twist)
+        relative_spin = spin[b] - spin[a]
+        moment = moment - kr * (relative_spin - np.dot(relative_spin, normal) * normal) * time_step
+        energy += 0.5 * float(np.dot(moment, moment)) / kr
+    history.shear, history.moment, history.normal = shear, moment, normal
+    contact_torque = np.cross(normal, force)
+    torque_a = (radius[a] - 0.5 * overlap) * contact_torque - moment
+    torque_b = (radius[b] - 0.5 * overlap) * contact_torque + moment
+    return force, torque_a, torque_b, energy, kinematics_work

@@ -110,7 +110,7 @@ def test_loading_sliding_and_reversal_by_hand(scenes, naive, hertz_mindlin):
         touching = max(penetration, 0.0)
         normal_force = kno * touching**1.5 if hertz_mindlin else kn * touching
         pair = driver.pair
-        assert_vector_close(pair.force_on_owner[0], -normal_force * NORMAL, max(normal_force, 1e-3), "approach")
+        assert_vector_close(driver.sim.bodies.force[0], -normal_force * NORMAL, max(normal_force, 1e-3), "approach")
         touched_steps += penetration > 0
     assert touched_steps > 400
     assert pair.penetration[0] == pytest.approx(penetration, rel=1e-9)
@@ -138,9 +138,11 @@ def test_loading_sliding_and_reversal_by_hand(scenes, naive, hertz_mindlin):
         pair = driver.pair
         scale = normal_force
         assert_vector_close(pair.shear_force[0], shear * direction, scale, "shear history")
-        assert_vector_close(pair.force_on_owner[0], -(normal_force * NORMAL + shear * direction), scale, "force")
+        force = driver.sim.bodies.force
+        assert_vector_close(force[0], -(normal_force * NORMAL + shear * direction), scale, "force")
+        assert_vector_close(force[1], -force[0], scale, "third law")
         # Yade: both bodies get (R_i − u_n/2) n × f, f the force on body 1
-        arm_force = np.cross(NORMAL, pair.force_on_owner[0])
+        arm_force = np.cross(NORMAL, force[0])
         assert_vector_close(driver.sim.bodies.torque[0], (RADII[0] - 0.5 * penetration) * arm_force, scale * RADII[0], "torque 0")
         assert_vector_close(driver.sim.bodies.torque[1], (RADII[1] - 0.5 * penetration) * arm_force, scale * RADII[0], "torque 1")
     assert capped_steps > 500  # both caps were reached and slid along
@@ -175,12 +177,14 @@ def test_general_path_matches_naive_twin(scenes, naive):
         pair = driver.pair
         if contact is None:
             assert pair.penetration[0] <= 0.0
-            assert not pair.force_on_owner[0].any()
+            assert not driver.sim.bodies.force.any()
             history = naive.ContactHistory(normal=history.normal)
             continue
         scale = contact.normal_force
         assert_vector_close(pair.shear_force[0], contact.shear, scale, f"shear history at step {step}")
-        assert_vector_close(pair.force_on_owner[0], contact.force_on_first, scale, f"force at step {step}")
+        assert_vector_close(driver.sim.bodies.force[0], contact.force_on_first, scale, f"force at step {step}")
+        assert_vector_close(driver.sim.bodies.force[1], -contact.force_on_first, scale, f"third law at step {step}")
+        assert_vector_close(driver.sim.pair_force_on_owner()[0], contact.force_on_first, scale, "recomputed force")
         assert_vector_close(driver.sim.bodies.torque[0], contact.torque_on_first, scale * RADII[0], "torque 0")
         assert_vector_close(driver.sim.bodies.torque[1], contact.torque_on_second, scale * RADII[0], "torque 1")
         compared += 1

@@ -112,21 +112,29 @@ def test_repeated_runs_are_identical(scenes):
     assert_identical(run_box(scenes, threads=1, parallel=False), run_box(scenes, threads=1, parallel=False))
 
 
-def test_parallel_kernels_match_serial_bit_for_bit(scenes):
-    """prange kernels on 2 threads, twice, and the serial kernels: identical.
+def test_parallel_kernels_are_deterministic_and_match_serial(scenes):
+    """prange kernels on 2 threads, twice: identical. Against the serial kernels: the same to round-off.
 
-    Every parallel loop writes only its own slots (pairs their history and outputs, particles their gather
-    in a fixed CSR order), and the only reductions are maxima, which are exact: so not even round-off differs.
+    Every parallel loop writes only its own slots (pairs their history and their chunk's layer of the
+    interaction sums, particles their own rows), the layers are added in chunk order and the only reductions
+    are maxima: so a thread count gives one result. Another thread count cuts the pairs into other chunks,
+    which only regroups the sums; over a few steps (before the chaos of the packing grows round-off) the
+    two agree to 1e-9 of the box's size and speeds.
     """
-    serial = run_box(scenes, threads=1, parallel=False)
     parallel = run_box(scenes, threads=2, parallel=True)
     again = run_box(scenes, threads=2, parallel=True)
     assert_identical(parallel, again)
-    assert_identical(serial, parallel)
+    serial = run_box(scenes, threads=1, parallel=False, steps=50)
+    parallel = run_box(scenes, threads=2, parallel=True, steps=50)
+    scale = 10 * scenes.RADIUS
+    assert np.allclose(serial.bodies.position, parallel.bodies.position, rtol=0.0, atol=1e-9 * scale)
+    speed = float(np.abs(serial.bodies.velocity).max())
+    assert speed > 0.0
+    assert np.allclose(serial.bodies.velocity, parallel.bodies.velocity, rtol=0.0, atol=1e-9 * speed)
 
 
 def test_neighbour_list_is_a_sorted_half_list(scenes):
-    """Rows by owner i, each sorted by j > i, the by-other CSR a permutation of the pairs grouped by j."""
+    """Rows by owner i, each sorted by j > i, holding exactly the pairs within reach at the last build."""
     scene = frictional_box(scenes)
     sim = scenes.simulation(scene, time_step(scenes), local_damping=0.3, max_overlap_ratio=0.3)
     sim.advance(500)
@@ -136,10 +144,6 @@ def test_neighbour_list_is_a_sorted_half_list(scenes):
         row = pairs.other[pairs.row_start[i] : pairs.row_start[i + 1]]
         assert np.all(row > i) and np.all(np.diff(row) > 0)
         assert np.all(pairs.owner[pairs.row_start[i] : pairs.row_start[i + 1]] == i)
-    assert sorted(pairs.by_other_pair.tolist()) == list(range(pairs.other.shape[0]))
-    for j in range(n):
-        members = pairs.by_other_pair[pairs.by_other_start[j] : pairs.by_other_start[j + 1]]
-        assert np.all(pairs.other[members] == j)
     # the candidates are exactly the pairs within r_i + r_j + skin at the last build
     reference = sim.bodies.reference_position
     distance = np.linalg.norm(reference[pairs.owner] - reference[pairs.other], axis=1)

@@ -163,8 +163,7 @@ def _build(position, radius, motion, partners, skin):
     for i in range(n):
         for p in range(row_start[i], row_start[i + 1]):
             owner[p] = i
-    by_other_start, by_other_pair = _counting_sort(other.astype(np.int64), n)
-    return row_start, other, owner, by_other_start, by_other_pair
+    return row_start, other, owner
 
 
 def empty_pairs(n_particles: int) -> Pairs:
@@ -174,19 +173,13 @@ def empty_pairs(n_particles: int) -> Pairs:
         row_start=np.zeros(n_particles + 1, dtype=np.int64),
         other=np.zeros(0, dtype=np.int32),
         owner=np.zeros(0, dtype=np.int32),
-        by_other_start=np.zeros(n_particles + 1, dtype=np.int64),
-        by_other_pair=np.zeros(0, dtype=np.int64),
         normal_coefficient=np.zeros(0),
         shear_coefficient=np.zeros(0),
         tan_friction=np.zeros(0),
         shear_force=zero3,
         normal=zero3.copy(),
-        force_on_owner=zero3.copy(),
-        torque_arm=zero3.copy(),
         penetration=np.zeros(0),
         elastic_energy=np.zeros(0),
-        dissipation=np.zeros(0),
-        kinematics_work=np.zeros(0),
     )
 
 
@@ -195,7 +188,7 @@ def build_pairs(bodies, materials, partners, skin: float, hertz: bool, previous:
     law's per-pair constants (``hertz``: Hertz-Mindlin coefficients, else linear stiffnesses), carrying shear
     history from ``previous``."""
     radius = bodies.radius
-    row_start, other, owner, by_other_start, by_other_pair = _build(bodies.position, radius, bodies.motion, partners, skin)
+    row_start, other, owner = _build(bodies.position, radius, bodies.motion, partners, skin)
     normal_coefficient, shear_coefficient, tan_friction = pair_coefficients(
         hertz, owner, other, radius, bodies.material, materials.young_modulus, materials.poisson_ratio,
         materials.tan_friction,
@@ -221,17 +214,11 @@ def build_pairs(bodies, materials, partners, skin: float, hertz: bool, previous:
         row_start=row_start,
         other=other,
         owner=owner,
-        by_other_start=by_other_start,
-        by_other_pair=by_other_pair,
         normal_coefficient=normal_coefficient,
         shear_coefficient=shear_coefficient,
         tan_friction=tan_friction,
         shear_force=shear,
         normal=normal,
-        force_on_owner=np.zeros((n_pairs, 3)),
-        torque_arm=np.zeros((n_pairs, 3)),
         penetration=penetration,
         elastic_energy=np.zeros(n_pairs),
-        dissipation=np.zeros(n_pairs),
-        kinematics_work=np.zeros(n_pairs),
     )

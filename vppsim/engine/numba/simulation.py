@@ -18,6 +18,7 @@ import numpy as np
 
 from vppsim.engine.driver import LEDGER_NAMES, Loads, ramp_pressure
 from vppsim.engine.numba import state as engine_state
+from vppsim.engine.numba.kernels.contacts import SUM_SLOTS
 from vppsim.engine.numba.neighbours import build_pairs, empty_pairs
 from vppsim.engine.numba.step import FINISHED, OVERLAP_GUARD, REBUILD_NEIGHBOURS, build_advance
 from vppsim.scene.scene import EffectSet, Motion, ParticleKind, Scene
@@ -81,6 +82,7 @@ class Simulation:
         self.particle_steps = 0
         self.neighbour_builds = 0
         self.pairs = empty_pairs(scene.n_particles)
+        self.interaction_sums = np.zeros((0, 0, SUM_SLOTS))
         self._needs_rebuild = True
         self._removed = dict.fromkeys(ACCUMULATED_NAMES, 0.0)
         self._energy_offset = 0.0
@@ -188,6 +190,14 @@ class Simulation:
         self.neighbour_builds += 1
         self._needs_rebuild = False
 
+    def _interaction_sums(self) -> np.ndarray:
+        """The pair kernel's per-chunk sums, (chunks, N, 8): one chunk per thread when the kernels run in parallel.
+        They are zero between steps (the body kernel clears what it adds), so a new shape starts from zeros."""
+        shape = (self.threads if self.parallel else 1, self.bodies.radius.shape[0], SUM_SLOTS)
+        if self.interaction_sums.shape != shape:
+            self.interaction_sums = np.zeros(shape)
+        return self.interaction_sums
+
     def advance(self, n_steps: int) -> None:
         """Advance ``n_steps`` time steps under the current controls; raises SimulationUnstable on the guard."""
         advance = build_advance(self.effects, self.parallel)
@@ -202,7 +212,8 @@ class Simulation:
             controls = engine_state.Controls(self.time, **vars(c))
             first_step = self._initial_elastic_pending
             steps, status, max_overlap = advance(
-                self.bodies, self.materials, self.pairs, self.links, self.centres, self.walls, self.params,
+                self.bodies, self.materials, self.pairs, self._interaction_sums(), self.links, self.centres, self.walls,
+                self.params,
                 controls, 1 if first_step else n_steps - done, self.max_overlap_ratio,
             )
             if first_step:
@@ -326,10 +337,7 @@ class Simulation:
                 }
             )
             n = int(keep.sum())
-            self.links = self.links._replace(
-                by_particle_start=np.ascontiguousarray(self.links.by_particle_start[: n + 1]),
-                partners=np.ascontiguousarray(self.links.partners[keep]),
-            )
+            self.links = self.links._replace(partners=np.ascontiguousarray(self.links.partners[keep]))
             self.pairs = empty_pairs(n)
             self._needs_rebuild = True
         return int(remove.sum())
@@ -378,13 +386,24 @@ class Simulation:
         mean_resultant = float(np.linalg.norm(resultant, axis=1).mean()) if free.any() else 0.0
         magnitudes = [np.linalg.norm(self.walls.force_on_particle[self.walls.penetration > 0.0], axis=1)]
         if self.effects.granular_contact and self.pairs.other.shape[0]:
-            magnitudes.append(np.linalg.norm(self.pairs.force_on_owner[self.pairs.penetration > 0.0], axis=1))
+            magnitudes.append(np.linalg.norm(self.pair_force_on_owner()[self.pairs.penetration > 0.0], axis=1))
         if self.effects.foil_links:
             magnitudes.append(np.linalg.norm(self.links.force_on_first, axis=1))
         magnitudes = np.concatenate(magnitudes)
         if magnitudes.size == 0 or not magnitudes.any():
             return 0.0 if mean_resultant == 0.0 else math.inf
         return mean_resultant / float(magnitudes.mean())
+
+    def pair_force_on_owner(self) -> np.ndarray:
+        """Force on the owner i of each list pair as of the last step, (P, 3) N: -(F_n n + F_s) from the stored
+        overlap, normal and shear force (what the pair kernel added to the bodies); zero where not touching."""
+        pairs = self.pairs
+        overlap = np.maximum(pairs.penetration, 0.0)
+        exponent = 1.5 if self.effects.hertz_mindlin else 1.0
+        normal_force = pairs.normal_coefficient * overlap**exponent
+        force = -(normal_force[:, None] * pairs.normal + pairs.shear_force)
+        force[pairs.penetration <= 0.0] = 0.0
+        return force
 
     def granule_indices(self) -> np.ndarray:
         return np.flatnonzero(self.bodies.kind == ParticleKind.GRANULE)

@@ -53,24 +53,19 @@ class Materials(NamedTuple):
 
 
 class Pairs(NamedTuple):
-    """Half neighbour list (i < j) in CSR rows by i, with per-pair history and per-step outputs."""
+    """Half neighbour list (i < j) in CSR rows by i, with per-pair constants, history and stored energy (the
+    forces go straight to the bodies' interaction sums; :func:`pair_force_on_owner` recomputes them)."""
 
     row_start: np.ndarray  # (N+1,) int64: pairs of particle i are row_start[i]:row_start[i+1]
     other: np.ndarray  # (P,) int32 j of each pair
     owner: np.ndarray  # (P,) int32 i of each pair
-    by_other_start: np.ndarray  # (N+1,) int64 CSR of the pairs in which a particle is j
-    by_other_pair: np.ndarray  # (P,) int64 pair indices, grouped by j
     normal_coefficient: np.ndarray  # (P,) the law's k_n [N/m] (linear) or K_no [N/m^1.5] (Hertz), set at the build
     shear_coefficient: np.ndarray  # (P,) k_s [N/m] (linear) or K_so [N/m^1.5] (Hertz), set at the build
     tan_friction: np.ndarray  # (P,) tan φ of the pair (the smaller of the two materials'), set at the build
     shear_force: np.ndarray  # (P, 3) N, Yade's incrementally updated shear force (history)
     normal: np.ndarray  # (P, 3) contact normal of the last step (history, for the frame rotation)
-    force_on_owner: np.ndarray  # (P, 3) N, output of the step
-    torque_arm: np.ndarray  # (P, 3) n x F; torque on a body = (R - u_n/2) times this
     penetration: np.ndarray  # (P,) m, u_n (<= 0 when not touching)
     elastic_energy: np.ndarray  # (P,) J
-    dissipation: np.ndarray  # (P,) J, friction dissipation of the last step
-    kinematics_work: np.ndarray  # (P,) J, shear kinematics work of the last step (laws.shear_kinematics_work)
 
 
 class Links(NamedTuple):
@@ -82,14 +77,8 @@ class Links(NamedTuple):
     shear_force: np.ndarray  # (L, 3) N history
     bending_moment: np.ndarray  # (L, 3) N m history
     normal: np.ndarray  # (L, 3) last-step normal
-    force_on_first: np.ndarray  # (L, 3) output
-    torque_on_first: np.ndarray  # (L, 3) output (contact-point torque plus bending moment)
-    torque_on_second: np.ndarray  # (L, 3) output
+    force_on_first: np.ndarray  # (L, 3) N, output (forces and torques go to the bodies' interaction sums)
     elastic_energy: np.ndarray  # (L,) J
-    kinematics_work: np.ndarray  # (L,) J, shear kinematics work of the last step (laws.shear_kinematics_work)
-    by_particle_start: np.ndarray  # (N+1,) int64 CSR: links of each particle
-    by_particle_link: np.ndarray  # (2L,) int64 link index, grouped by particle
-    by_particle_sign: np.ndarray  # (2L,) float64 +1 when the particle is ``first``, -1 when ``second``
     partners: np.ndarray  # (N, 4) int32 bonded partners of each particle, -1 padded (contact exclusion)
 
 
@@ -186,7 +175,7 @@ def make_materials(scene: Scene) -> Materials:
 
 
 def make_links(scene: Scene) -> Links:
-    """Link arrays and the per-particle CSR used by the gather (empty when the scene has no foil net)."""
+    """Link arrays and each particle's bonded partners (empty when the scene has no foil net)."""
     n = scene.n_particles
     if scene.lattice is None or not scene.effects.foil_links:
         pairs = np.zeros((0, 2), dtype=np.int32)
@@ -195,13 +184,6 @@ def make_links(scene: Scene) -> Links:
         pairs = np.ascontiguousarray(scene.lattice.links, dtype=np.int32)
         rest = np.ascontiguousarray(scene.lattice.link_rest_length, dtype=np.float64)
     n_links = pairs.shape[0]
-    ends = np.concatenate([pairs[:, 0], pairs[:, 1]]).astype(np.int64)
-    link_of_end = np.concatenate([np.arange(n_links), np.arange(n_links)]).astype(np.int64)
-    sign_of_end = np.concatenate([np.ones(n_links), -np.ones(n_links)])
-    order = np.argsort(ends, kind="stable")
-    start = np.zeros(n + 1, dtype=np.int64)
-    np.add.at(start, ends + 1, 1)
-    start = np.cumsum(start)
     partners = np.full((n, 4), -1, dtype=np.int32)
     fill = np.zeros(n, dtype=np.int64)
     for a, b in pairs:
@@ -219,13 +201,7 @@ def make_links(scene: Scene) -> Links:
         bending_moment=_zeros3(n_links),
         normal=_zeros3(n_links),
         force_on_first=_zeros3(n_links),
-        torque_on_first=_zeros3(n_links),
-        torque_on_second=_zeros3(n_links),
         elastic_energy=np.zeros(n_links),
-        kinematics_work=np.zeros(n_links),
-        by_particle_start=start,
-        by_particle_link=link_of_end[order],
-        by_particle_sign=sign_of_end[order],
         partners=partners,
     )
 

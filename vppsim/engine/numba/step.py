@@ -1,7 +1,8 @@
 """The compiled time loop, specialised per EffectSet (an absent effect is compiled out, so it costs nothing).
 
-``build_advance(effects)`` returns ``advance(bodies, materials, pairs, links, centres, walls, params,
-controls, max_steps, max_overlap_ratio) -> (steps_done, status, max_overlap)``. It runs many steps per call
+``build_advance(effects)`` returns ``advance(bodies, materials, pairs, sums, links, centres, walls, params,
+controls, max_steps, max_overlap_ratio) -> (steps_done, status, max_overlap)``; ``sums`` (chunks, N, 8) are the
+pair and link kernels' per-chunk interaction sums (zero between calls). It runs many steps per call
 and returns early when the neighbour list must be rebuilt or the overlap guard trips. Flags are closure
 constants (Numba prunes their dead branches); all values are arguments, so a sweep compiles once.
 """
@@ -64,16 +65,16 @@ def build_advance(effects: EffectSet, parallel: bool = True):
 
     # pair_forces, link_forces, pressure_forces, advance_bodies, ramp_pressure and drive_position below are the ``kernels``, given to the loop
     # as its globals once it is defined (see the end of this function)
-    def advance(bodies, materials, pairs, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
+    def advance(bodies, materials, pairs, sums, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
         dt = params.time_step
         half_skin_sq = 0.25 * params.skin * params.skin
         max_overlap = 0.0
         for step in range(max_steps):
             t = controls.time + step * dt
             if CONTACTS:
-                max_overlap = pair_forces(bodies, pairs, dt)
+                max_overlap = pair_forces(bodies, pairs, sums, dt)
             if LINKS:
-                link_forces(bodies, links, params)
+                link_forces(bodies, links, sums, params)
             if PRESSURE:
                 p = ramp_pressure(controls.pressure, controls.pressure_rate, controls.pressure_target, step, dt)
                 pressure_forces(bodies, centres, p)
@@ -88,7 +89,7 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                     drive_position(phase + dt, amplitude, omega, ramp) - drive_position(phase, amplitude, omega, ramp)
                 ) / dt
             shift_sq, wall_overlap = advance_bodies(
-                bodies, materials, pairs, links, centres, walls, params,
+                bodies, materials, sums, centres, walls, params,
                 controls.gravity_z, drive_velocity, controls.membrane_height,
             )
             max_overlap = max(max_overlap, wall_overlap)

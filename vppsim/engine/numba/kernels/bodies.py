@@ -1,7 +1,8 @@
-"""Per-particle kernel: wall contacts, gather of all interaction forces, and Yade's leapfrog integration.
+"""Per-particle kernel: wall contacts, the sum of all interaction forces, and Yade's leapfrog integration.
 
-Gathering (each particle sums the pair and link outputs that concern it) instead of scattering keeps the
-parallel loop free of write races and its sums in a fixed order, so results do not depend on scheduling.
+The pair and link kernels add each interaction once to both bodies, in per-chunk layers of the interaction sums
+(one chunk per thread, fixed bounds: no write races); here each particle adds its rows of the layers in chunk
+order. Every sum thus has a fixed order, so results do not depend on scheduling.
 """
 
 from __future__ import annotations
@@ -12,6 +13,16 @@ import math
 import numba
 
 from vppsim.engine.numba.compile import compile_variant
+from vppsim.engine.numba.kernels.contacts import (
+    FORCE_X,
+    FORCE_Y,
+    FORCE_Z,
+    KINEMATICS,
+    SLIP,
+    TORQUE_X,
+    TORQUE_Y,
+    TORQUE_Z,
+)
 from vppsim.engine.numba.laws import contact_coefficients, contact_force, rotate_shear, shear_kinematics_work
 
 FREE = 0
@@ -46,10 +57,12 @@ def make_body_kernel(
     drive: bool,
     parallel: bool = True,
 ):
-    """Return ``advance_bodies(bodies, materials, pairs, links, centres, walls, params, controls_step)``.
+    """Return ``advance_bodies(bodies, materials, sums, centres, walls, params, gravity_z, drive_velocity,
+    membrane_height)``.
 
-    ``controls_step`` = (gravity_z, drive_velocity, membrane_height). Returns the largest squared
-    displacement since the last neighbour-list build and the largest wall overlap ratio.
+    ``sums`` (chunks, N, 8) holds what the pair and link kernels added per chunk (kernels/contacts.py); each body
+    adds its rows in chunk order and clears them. Returns the largest squared displacement since the last neighbour-list
+    build and the largest wall overlap ratio.
     """
     CONTACTS = contacts
     LINKS = links
@@ -63,7 +76,7 @@ def make_body_kernel(
     DAMPING = damping
     DRIVE = drive
 
-    def advance_bodies(bodies, materials, pairs, links, centres, walls, params, gravity_z, drive_velocity, membrane_height):
+    def advance_bodies(bodies, materials, sums, centres, walls, params, gravity_z, drive_velocity, membrane_height):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
@@ -88,21 +101,7 @@ def make_body_kernel(
         young = materials.young_modulus
         ratio = materials.poisson_ratio
         tan_friction = materials.tan_friction
-        row_start = pairs.row_start
-        by_other_start = pairs.by_other_start
-        by_other_pair = pairs.by_other_pair
-        pair_force = pairs.force_on_owner
-        pair_arm = pairs.torque_arm
-        pair_penetration = pairs.penetration
-        pair_dissipation = pairs.dissipation
-        pair_kinematics_work = pairs.kinematics_work
-        link_start = links.by_particle_start
-        link_index = links.by_particle_link
-        link_sign = links.by_particle_sign
-        link_force = links.force_on_first
-        link_torque_first = links.torque_on_first
-        link_torque_second = links.torque_on_second
-        link_kinematics_work = links.kinematics_work
+        n_chunks = sums.shape[0]
         centre_force = centres.force
         wall_point = walls.point
         wall_normal = walls.normal
@@ -132,52 +131,21 @@ def make_body_kernel(
             tz = 0.0
             ra = radius[a]
             extra_work = 0.0  # shear kinematics work of this body's contacts and links, half of each
-            if CONTACTS:
+            if CONTACTS or LINKS:
+                # the pair and link kernels' layers, in chunk order, each cleared for the next step
                 slip = 0.0
-                for p in range(row_start[a], row_start[a + 1]):
-                    if pair_penetration[p] <= 0.0:
-                        continue  # not touching: its slots are zero
-                    arm = ra - 0.5 * pair_penetration[p]
-                    fx += pair_force[p, 0]
-                    fy += pair_force[p, 1]
-                    fz += pair_force[p, 2]
-                    tx += arm * pair_arm[p, 0]
-                    ty += arm * pair_arm[p, 1]
-                    tz += arm * pair_arm[p, 2]
-                    slip += pair_dissipation[p]
-                    extra_work += 0.5 * pair_kinematics_work[p]
-                for q in range(by_other_start[a], by_other_start[a + 1]):
-                    p = by_other_pair[q]
-                    if pair_penetration[p] <= 0.0:
-                        continue
-                    arm = ra - 0.5 * pair_penetration[p]
-                    fx -= pair_force[p, 0]
-                    fy -= pair_force[p, 1]
-                    fz -= pair_force[p, 2]
-                    tx += arm * pair_arm[p, 0]
-                    ty += arm * pair_arm[p, 1]
-                    tz += arm * pair_arm[p, 2]
-                    slip += pair_dissipation[p]
-                    extra_work += 0.5 * pair_kinematics_work[p]
-                friction_dissipation[a] += 0.5 * slip
-            if LINKS:
-                for q in range(link_start[a], link_start[a + 1]):
-                    l = link_index[q]
-                    extra_work += 0.5 * link_kinematics_work[l]
-                    if link_sign[q] > 0.0:
-                        fx += link_force[l, 0]
-                        fy += link_force[l, 1]
-                        fz += link_force[l, 2]
-                        tx += link_torque_first[l, 0]
-                        ty += link_torque_first[l, 1]
-                        tz += link_torque_first[l, 2]
-                    else:
-                        fx -= link_force[l, 0]
-                        fy -= link_force[l, 1]
-                        fz -= link_force[l, 2]
-                        tx += link_torque_second[l, 0]
-                        ty += link_torque_second[l, 1]
-                        tz += link_torque_second[l, 2]
+                for chunk in range(n_chunks):
+                    row = sums[chunk, a]
+                    fx += row[FORCE_X]
+                    fy += row[FORCE_Y]
+                    fz += row[FORCE_Z]
+                    tx += row[TORQUE_X]
+                    ty += row[TORQUE_Y]
+                    tz += row[TORQUE_Z]
+                    slip += row[SLIP]
+                    extra_work += row[KINEMATICS]
+                    row[:] = 0.0
+                friction_dissipation[a] += slip
             pfx = 0.0
             pfy = 0.0
             pfz = 0.0

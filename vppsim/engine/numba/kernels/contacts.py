@@ -40,17 +40,26 @@ def pair_coefficients(hertz, owner, other, radius, material, young, ratio, tan_f
     return normal_coefficient, shear_coefficient, pair_tan
 
 
+#: Slots of a body's row in the interaction sums (state.interaction_sums): force, torque, friction dissipation
+#: and shear-kinematics work of the step's contacts, each body's share.
+FORCE_X, FORCE_Y, FORCE_Z, TORQUE_X, TORQUE_Y, TORQUE_Z, SLIP, KINEMATICS = range(8)
+SUM_SLOTS = 8
+
+
 @functools.lru_cache(maxsize=None)
 def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True):
-    """Return ``pair_forces(bodies, pairs, dt) -> max overlap ratio`` for the given flags.
+    """Return ``pair_forces(bodies, pairs, sums, dt) -> max overlap ratio`` for the given flags.
 
-    One prange over pairs; each pair writes only its own slots (history and outputs), so no races. The law's
-    constants come with the list (:func:`pair_coefficients`).
+    The pairs are cut into ``sums.shape[0]`` fixed chunks of consecutive pairs, one per thread. A chunk adds
+    each touching pair's force, torque, slip and shear-kinematics work to both bodies' rows in its own layer
+    ``sums[chunk]`` (Newton's third law: one evaluation per pair, no gather); the body kernel adds the layers
+    in chunk order. Writes never race and every sum has a fixed order, so a thread count gives one result.
+    Per pair only the history (shear force, normal), u_n and the stored energy are written.
     """
     FRICTION = friction
     HERTZ = hertz_mindlin
 
-    def pair_forces(bodies, pairs, dt):
+    def pair_forces(bodies, pairs, sums, dt):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
@@ -62,98 +71,104 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
         tan_friction = pairs.tan_friction
         shear = pairs.shear_force
         last_normal = pairs.normal
-        force_out = pairs.force_on_owner
-        arm_out = pairs.torque_arm
         penetration = pairs.penetration
         elastic = pairs.elastic_energy
-        dissipation = pairs.dissipation
-        kinematics_work = pairs.kinematics_work
+        n_pairs = owner.shape[0]
+        n_chunks = sums.shape[0]
         max_overlap = 0.0
-        for p in numba.prange(owner.shape[0]):
-            i = owner[p]
-            j = other[p]
-            dx = position[j, 0] - position[i, 0]
-            dy = position[j, 1] - position[i, 1]
-            dz = position[j, 2] - position[i, 2]
-            ri = radius[i]
-            rj = radius[j]
-            touch = ri + rj
-            dist_sq = dx * dx + dy * dy + dz * dz
-            if dist_sq >= touch * touch:
-                was_touching = penetration[p] > 0.0
-                penetration[p] = touch - math.sqrt(dist_sq)
-                if not was_touching:
-                    continue  # slots already zero: skip the writes (most list pairs are not touching)
-                # Yade erases a separated interaction: its shear history is gone.
-                shear[p, 0] = 0.0
-                shear[p, 1] = 0.0
-                shear[p, 2] = 0.0
-                force_out[p, 0] = 0.0
-                force_out[p, 1] = 0.0
-                force_out[p, 2] = 0.0
-                arm_out[p, 0] = 0.0
-                arm_out[p, 1] = 0.0
-                arm_out[p, 2] = 0.0
-                elastic[p] = 0.0
-                dissipation[p] = 0.0
-                kinematics_work[p] = 0.0
-                continue
-            dist = math.sqrt(dist_sq)
-            inv_dist = 1.0 / dist
-            nx = dx * inv_dist
-            ny = dy * inv_dist
-            nz = dz * inv_dist
-            un = touch - dist
-            penetration[p] = un
-            max_overlap = max(max_overlap, un / min(ri, rj))
-            rotated_x = 0.0
-            rotated_y = 0.0
-            rotated_z = 0.0
-            tx = 0.0
-            ty = 0.0
-            tz = 0.0
-            alpha = touch * inv_dist
-            if FRICTION:
-                # ScGeom::precompute: rotate the history with the frame (Yade)
-                ox = last_normal[p, 0]
-                oy = last_normal[p, 1]
-                oz = last_normal[p, 2]
-                twist = 0.5 * dt * (
-                    ox * (spin[i, 0] + spin[j, 0]) + oy * (spin[i, 1] + spin[j, 1]) + oz * (spin[i, 2] + spin[j, 2])
+        for chunk in numba.prange(n_chunks):
+            out = sums[chunk]
+            chunk_max = 0.0
+            for p in range(chunk * n_pairs // n_chunks, (chunk + 1) * n_pairs // n_chunks):
+                i = owner[p]
+                j = other[p]
+                dx = position[j, 0] - position[i, 0]
+                dy = position[j, 1] - position[i, 1]
+                dz = position[j, 2] - position[i, 2]
+                ri = radius[i]
+                rj = radius[j]
+                touch = ri + rj
+                dist_sq = dx * dx + dy * dy + dz * dz
+                if dist_sq >= touch * touch:
+                    was_touching = penetration[p] > 0.0
+                    penetration[p] = touch - math.sqrt(dist_sq)
+                    if was_touching:
+                        # Yade erases a separated interaction: its shear history is gone.
+                        shear[p, 0] = 0.0
+                        shear[p, 1] = 0.0
+                        shear[p, 2] = 0.0
+                        elastic[p] = 0.0
+                    continue
+                dist = math.sqrt(dist_sq)
+                inv_dist = 1.0 / dist
+                nx = dx * inv_dist
+                ny = dy * inv_dist
+                nz = dz * inv_dist
+                un = touch - dist
+                penetration[p] = un
+                chunk_max = max(chunk_max, un / min(ri, rj))
+                rotated_x = 0.0
+                rotated_y = 0.0
+                rotated_z = 0.0
+                tx = 0.0
+                ty = 0.0
+                tz = 0.0
+                alpha = touch * inv_dist
+                if FRICTION:
+                    # ScGeom::precompute: rotate the history with the frame (Yade)
+                    ox = last_normal[p, 0]
+                    oy = last_normal[p, 1]
+                    oz = last_normal[p, 2]
+                    twist = 0.5 * dt * (
+                        ox * (spin[i, 0] + spin[j, 0]) + oy * (spin[i, 1] + spin[j, 1]) + oz * (spin[i, 2] + spin[j, 2])
+                    )
+                    rotated_x, rotated_y, rotated_z = rotate_shear(
+                        shear[p, 0], shear[p, 1], shear[p, 2], ox, oy, oz, nx, ny, nz, twist
+                    )
+                    # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
+                    # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
+                    tx, ty, tz = tangential_velocity(velocity, spin, i, j, ri, rj, nx, ny, nz, alpha)
+                normal_force, fsx, fsy, fsz, slip, energy = contact_force(
+                    HERTZ, FRICTION, un, normal_coefficient[p], shear_coefficient[p], tan_friction[p],
+                    rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,
                 )
-                rotated_x, rotated_y, rotated_z = rotate_shear(
-                    shear[p, 0], shear[p, 1], shear[p, 2], ox, oy, oz, nx, ny, nz, twist
-                )
-                # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
-                # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
-                tx, ty, tz = tangential_velocity(velocity, spin, i, j, ri, rj, nx, ny, nz, alpha)
-            normal_force, fsx, fsy, fsz, slip, energy = contact_force(
-                HERTZ, FRICTION, un, normal_coefficient[p], shear_coefficient[p], tan_friction[p],
-                rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,
-            )
-            extra_work = 0.0
-            if FRICTION:
-                extra_work = pair_shear_kinematics_work(
-                    velocity, spin, i, j, nx, ny, nz, alpha, un, rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt
-                )
-            shear[p, 0] = fsx
-            shear[p, 1] = fsy
-            shear[p, 2] = fsz
-            last_normal[p, 0] = nx
-            last_normal[p, 1] = ny
-            last_normal[p, 2] = nz
-            fx = -(normal_force * nx + fsx)
-            fy = -(normal_force * ny + fsy)
-            fz = -(normal_force * nz + fsz)
-            force_out[p, 0] = fx
-            force_out[p, 1] = fy
-            force_out[p, 2] = fz
-            arm_out[p, 0] = ny * fz - nz * fy
-            arm_out[p, 1] = nz * fx - nx * fz
-            arm_out[p, 2] = nx * fy - ny * fx
-            elastic[p] = energy
-            dissipation[p] = slip
-            kinematics_work[p] = extra_work
+                shear[p, 0] = fsx
+                shear[p, 1] = fsy
+                shear[p, 2] = fsz
+                last_normal[p, 0] = nx
+                last_normal[p, 1] = ny
+                last_normal[p, 2] = nz
+                elastic[p] = energy
+                fx = -(normal_force * nx + fsx)
+                fy = -(normal_force * ny + fsy)
+                fz = -(normal_force * nz + fsz)
+                # n x F; the torque on either body is its arm R - u_n/2 times this (Yade's sphericalBodies)
+                cx = ny * fz - nz * fy
+                cy = nz * fx - nx * fz
+                cz = nx * fy - ny * fx
+                arm_i = ri - 0.5 * un
+                arm_j = rj - 0.5 * un
+                out[i, FORCE_X] += fx
+                out[i, FORCE_Y] += fy
+                out[i, FORCE_Z] += fz
+                out[i, TORQUE_X] += arm_i * cx
+                out[i, TORQUE_Y] += arm_i * cy
+                out[i, TORQUE_Z] += arm_i * cz
+                out[j, FORCE_X] -= fx
+                out[j, FORCE_Y] -= fy
+                out[j, FORCE_Z] -= fz
+                out[j, TORQUE_X] += arm_j * cx
+                out[j, TORQUE_Y] += arm_j * cy
+                out[j, TORQUE_Z] += arm_j * cz
+                if FRICTION:
+                    extra_work = 0.5 * pair_shear_kinematics_work(
+                        velocity, spin, i, j, nx, ny, nz, alpha, un, rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt
+                    )
+                    out[i, SLIP] += 0.5 * slip
+                    out[j, SLIP] += 0.5 * slip
+                    out[i, KINEMATICS] += extra_work
+                    out[j, KINEMATICS] += extra_work
+            max_overlap = max(max_overlap, chunk_max)
         return max_overlap
 
     return compile_variant(pair_forces, parallel, friction=friction, hertz=hertz_mindlin)

@@ -12,15 +12,29 @@ import math
 import numba
 
 from vppsim.engine.numba.compile import compile_variant
+from vppsim.engine.numba.kernels.contacts import (
+    FORCE_X,
+    FORCE_Y,
+    FORCE_Z,
+    KINEMATICS,
+    TORQUE_X,
+    TORQUE_Y,
+    TORQUE_Z,
+)
 from vppsim.engine.numba.laws import pair_shear_kinematics_work, rotate_shear, tangential_velocity
 
 
 @functools.lru_cache(maxsize=None)
 def make_link_kernel(bending: bool, parallel: bool = True):
-    """Return ``link_forces(bodies, links, params)``; each link writes only its own slots."""
+    """Return ``link_forces(bodies, links, sums, params)``.
+
+    Like the pair kernel, the links are cut into ``sums.shape[0]`` fixed chunks; a chunk adds each link's
+    force, torque and shear-kinematics work to both particles' rows in its layer ``sums[chunk]`` and writes the
+    link's own slots (history, force on the first particle, stored energy); no writes race.
+    """
     BENDING = bending
 
-    def link_forces(bodies, links, params):
+    def link_forces(bodies, links, sums, params):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
@@ -32,94 +46,106 @@ def make_link_kernel(bending: bool, parallel: bool = True):
         moment = links.bending_moment
         last_normal = links.normal
         force_out = links.force_on_first
-        torque_first = links.torque_on_first
-        torque_second = links.torque_on_second
         elastic = links.elastic_energy
-        kinematics_work = links.kinematics_work
         dt = params.time_step
         kn_tension = params.link_normal_stiffness
         kn_compression = params.link_normal_stiffness * params.link_compression_factor  # Eq 6
         ks = params.link_shear_stiffness
+        half_compliance = 0.5 / ks
         kr = params.link_bending_stiffness
-        for q in numba.prange(first.shape[0]):
-            a = first[q]
-            b = second[q]
-            dx = position[b, 0] - position[a, 0]
-            dy = position[b, 1] - position[a, 1]
-            dz = position[b, 2] - position[a, 2]
-            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-            ra = radius[a]
-            rb = radius[b]
-            nx = dx / dist
-            ny = dy / dist
-            nz = dz / dist
-            un = rest[q] - dist
-            kn = kn_compression if un > 0.0 else kn_tension
-            normal_force = kn * un
-            ox = last_normal[q, 0]
-            oy = last_normal[q, 1]
-            oz = last_normal[q, 2]
-            if ox == 0.0 and oy == 0.0 and oz == 0.0:
-                ox = nx
-                oy = ny
-                oz = nz
-            twist = 0.5 * dt * (ox * (spin[a, 0] + spin[b, 0]) + oy * (spin[a, 1] + spin[b, 1]) + oz * (spin[a, 2] + spin[b, 2]))
-            fsx, fsy, fsz = rotate_shear(shear[q, 0], shear[q, 1], shear[q, 2], ox, oy, oz, nx, ny, nz, twist)
-            # Yade's avoidGranularRatcheting, as for contacts: translation scaled by (R1+R2)/(R1+R2-u_n) = (R1+R2)/d
-            tx, ty, tz = tangential_velocity(velocity, spin, a, b, ra, rb, nx, ny, nz, (ra + rb) / dist)
-            rotated_x = fsx
-            rotated_y = fsy
-            rotated_z = fsz
-            fsx -= ks * tx * dt
-            fsy -= ks * ty * dt
-            fsz -= ks * tz * dt
-            # the contact point sits half the geometric overlap inside each radius (outside for a stretched link)
-            geometric_overlap = ra + rb - dist
-            kinematics_work[q] = pair_shear_kinematics_work(
-                velocity, spin, a, b, nx, ny, nz, (ra + rb) / dist, geometric_overlap,
-                rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
-            )
-            shear[q, 0] = fsx
-            shear[q, 1] = fsy
-            shear[q, 2] = fsz
-            last_normal[q, 0] = nx
-            last_normal[q, 1] = ny
-            last_normal[q, 2] = nz
-            energy = 0.5 * kn * un * un + 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
-            fx = -(normal_force * nx + fsx)
-            fy = -(normal_force * ny + fsy)
-            fz = -(normal_force * nz + fsz)
-            force_out[q, 0] = fx
-            force_out[q, 1] = fy
-            force_out[q, 2] = fz
-            arm_a = ra - 0.5 * geometric_overlap
-            arm_b = rb - 0.5 * geometric_overlap
-            cx = ny * fz - nz * fy
-            cy = nz * fx - nx * fz
-            cz = nx * fy - ny * fx
-            mx = 0.0
-            my = 0.0
-            mz = 0.0
-            if BENDING:
-                # incremental bending moment from the tangential relative spin, carried with the frame
-                mx, my, mz = rotate_shear(moment[q, 0], moment[q, 1], moment[q, 2], ox, oy, oz, nx, ny, nz, twist)
-                wx = spin[b, 0] - spin[a, 0]
-                wy = spin[b, 1] - spin[a, 1]
-                wz = spin[b, 2] - spin[a, 2]
-                wn = wx * nx + wy * ny + wz * nz
-                mx -= kr * (wx - wn * nx) * dt
-                my -= kr * (wy - wn * ny) * dt
-                mz -= kr * (wz - wn * nz) * dt
-                moment[q, 0] = mx
-                moment[q, 1] = my
-                moment[q, 2] = mz
-                energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
-            torque_first[q, 0] = arm_a * cx - mx
-            torque_first[q, 1] = arm_a * cy - my
-            torque_first[q, 2] = arm_a * cz - mz
-            torque_second[q, 0] = arm_b * cx + mx
-            torque_second[q, 1] = arm_b * cy + my
-            torque_second[q, 2] = arm_b * cz + mz
-            elastic[q] = energy
+        n_links = first.shape[0]
+        n_chunks = sums.shape[0]
+        for chunk in numba.prange(n_chunks):
+            out = sums[chunk]
+            for q in range(chunk * n_links // n_chunks, (chunk + 1) * n_links // n_chunks):
+                a = first[q]
+                b = second[q]
+                dx = position[b, 0] - position[a, 0]
+                dy = position[b, 1] - position[a, 1]
+                dz = position[b, 2] - position[a, 2]
+                dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                ra = radius[a]
+                rb = radius[b]
+                inv_dist = 1.0 / dist
+                nx = dx * inv_dist
+                ny = dy * inv_dist
+                nz = dz * inv_dist
+                alpha = (ra + rb) * inv_dist
+                un = rest[q] - dist
+                kn = kn_compression if un > 0.0 else kn_tension
+                normal_force = kn * un
+                ox = last_normal[q, 0]
+                oy = last_normal[q, 1]
+                oz = last_normal[q, 2]
+                if ox == 0.0 and oy == 0.0 and oz == 0.0:
+                    ox = nx
+                    oy = ny
+                    oz = nz
+                twist = 0.5 * dt * (ox * (spin[a, 0] + spin[b, 0]) + oy * (spin[a, 1] + spin[b, 1]) + oz * (spin[a, 2] + spin[b, 2]))
+                fsx, fsy, fsz = rotate_shear(shear[q, 0], shear[q, 1], shear[q, 2], ox, oy, oz, nx, ny, nz, twist)
+                # Yade's avoidGranularRatcheting, as for contacts: translation scaled by (R1+R2)/(R1+R2-u_n) = (R1+R2)/d
+                tx, ty, tz = tangential_velocity(velocity, spin, a, b, ra, rb, nx, ny, nz, alpha)
+                rotated_x = fsx
+                rotated_y = fsy
+                rotated_z = fsz
+                fsx -= ks * tx * dt
+                fsy -= ks * ty * dt
+                fsz -= ks * tz * dt
+                # the contact point sits half the geometric overlap inside each radius (outside for a stretched link)
+                geometric_overlap = ra + rb - dist
+                extra_work = 0.5 * pair_shear_kinematics_work(
+                    velocity, spin, a, b, nx, ny, nz, alpha, geometric_overlap,
+                    rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
+                )
+                shear[q, 0] = fsx
+                shear[q, 1] = fsy
+                shear[q, 2] = fsz
+                last_normal[q, 0] = nx
+                last_normal[q, 1] = ny
+                last_normal[q, 2] = nz
+                energy = 0.5 * kn * un * un + half_compliance * (fsx * fsx + fsy * fsy + fsz * fsz)
+                fx = -(normal_force * nx + fsx)
+                fy = -(normal_force * ny + fsy)
+                fz = -(normal_force * nz + fsz)
+                force_out[q, 0] = fx
+                force_out[q, 1] = fy
+                force_out[q, 2] = fz
+                arm_a = ra - 0.5 * geometric_overlap
+                arm_b = rb - 0.5 * geometric_overlap
+                cx = ny * fz - nz * fy
+                cy = nz * fx - nx * fz
+                cz = nx * fy - ny * fx
+                mx = 0.0
+                my = 0.0
+                mz = 0.0
+                if BENDING:
+                    # incremental bending moment from the tangential relative spin, carried with the frame
+                    mx, my, mz = rotate_shear(moment[q, 0], moment[q, 1], moment[q, 2], ox, oy, oz, nx, ny, nz, twist)
+                    wx = spin[b, 0] - spin[a, 0]
+                    wy = spin[b, 1] - spin[a, 1]
+                    wz = spin[b, 2] - spin[a, 2]
+                    wn = wx * nx + wy * ny + wz * nz
+                    mx -= kr * (wx - wn * nx) * dt
+                    my -= kr * (wy - wn * ny) * dt
+                    mz -= kr * (wz - wn * nz) * dt
+                    moment[q, 0] = mx
+                    moment[q, 1] = my
+                    moment[q, 2] = mz
+                    energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
+                out[a, FORCE_X] += fx
+                out[a, FORCE_Y] += fy
+                out[a, FORCE_Z] += fz
+                out[a, TORQUE_X] += arm_a * cx - mx
+                out[a, TORQUE_Y] += arm_a * cy - my
+                out[a, TORQUE_Z] += arm_a * cz - mz
+                out[a, KINEMATICS] += extra_work
+                out[b, FORCE_X] -= fx
+                out[b, FORCE_Y] -= fy
+                out[b, FORCE_Z] -= fz
+                out[b, TORQUE_X] += arm_b * cx + mx
+                out[b, TORQUE_Y] += arm_b * cy + my
+                out[b, TORQUE_Z] += arm_b * cz + mz
+                out[b, KINEMATICS] += extra_work
+                elastic[q] = energy
 
     return compile_variant(link_forces, parallel, bending=bending)
