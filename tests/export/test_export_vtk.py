@@ -161,11 +161,12 @@ def test_export_of_a_real_run(real_runs, real_results_root, tmp_path):
     entries = series_entries(pvd)
     assert len(entries) == 3  # output.snapshot_frames=3 of the tiny run
     assert_frames_match_snapshots(pvd, run / SNAPSHOT_FILE)
-    _, arrays, _ = read_polydata(pvd.parent / entries[-1][1])
+    frames = [read_polydata(pvd.parent / entry[1])[1] for entry in entries]
     # Every kind of particle is there, and during the drive some granules touch something and friction works.
-    assert set(np.unique(arrays["kind"])) == {0, 1, 2}
-    assert arrays["contact_count"][arrays["kind"] == 0].max() >= 1
-    assert arrays["friction_dissipation"].max() > 0.0
+    # (The 40 loose granules rattle in and out of contact: any one frame may hold none touching, so all count.)
+    assert set(np.unique(frames[-1]["kind"])) == {0, 1, 2}
+    assert max(frame["contact_count"][frame["kind"] == 0].max() for frame in frames) >= 1
+    assert frames[-1]["friction_dissipation"].max() > 0.0
     # Per-particle friction work adds up to the run's ledger, less a constant: the share of the granules removed
     # above the membrane during the fill, which left the particle arrays.
     with xr.open_dataset(run / SNAPSHOT_FILE) as snapshots, xr.open_dataset(run / "run.nc") as histories:

@@ -43,7 +43,7 @@ FIT_OVERRIDES: tuple[str, ...] = (
 )
 
 #: The values the "measured" loop is simulated at, and the seed of its packing (the calibrations use others).
-TRUE_VALUES = {"granules.friction_angle": 0.5, "loading.underpressure": 60e3}
+TRUE_VALUES = {"geometry.foil_thickness": 0.0012, "loading.underpressure": 60e3}
 MEASURED_SEED = seed(11)
 
 

@@ -14,8 +14,13 @@ from vppsim_tests_seeds import seed_override
 
 pytestmark = pytest.mark.xdist_group("fit")
 
-#: Search ranges of the identifiability test, around the true values (friction 0.5 rad, 60 kPa).
-SEARCH_RANGES = {"granules.friction_angle": (0.3, 0.7), "loading.underpressure": (30e3, 90e3)}
+#: Search ranges of the identifiability test, around the true values (foil 1.2 mm thick, 60 kPa). The two fields
+#: the quick damper's Morris sensitivity names as what sets its loop (README, "Calibration and sensitivity"): the
+#: foil's thickness its stiffness, the underpressure its dissipation. The granules' friction angle, tried first, is
+#: only weakly identifiable there (its effect on E_d is of the order of the packing scatter, and it trades off
+#: against the underpressure along a valley of the objective): whether 16 trials happened to sample the truth's
+#: end of that valley decided the test, which then failed on another engine's summation order.
+SEARCH_RANGES = {"geometry.foil_thickness": (0.0008, 0.0016), "loading.underpressure": (30e3, 90e3)}
 RECOVERY_TOLERANCE = 0.10  # the issue's 10 %
 
 

@@ -82,9 +82,10 @@ CONTACT_CLASSES: dict[str, str] = {
 #: Cycles dropped at the start of the drive before averaging the dissipated energy (the loop settles in).
 TRANSIENT_CYCLES = 2
 
-#: Members of an ensemble case without granules: its time step × these factors (no placement to vary). Three: the
-#: inflated envelope's standard error was 1.9 % over 6 members, so 25 % stays many of them away.
-ENSEMBLE_STEP_FACTORS: tuple[float, ...] = (1.0, 0.98, 0.96)
+#: Members of an ensemble case without granules: its time step × these factors (no placement to vary). Five: with
+#: three the half-step test's t quantile (31.6 at 2 degrees of freedom) left only its 25 % bound to decide, and the
+#: residual test judges the ensemble's mean, whose scatter five members bring to 0.08 % (below).
+ENSEMBLE_STEP_FACTORS: tuple[float, ...] = (1.0, 0.98, 0.96, 0.94, 0.92)
 
 #: Drive cycles of a case the half-step test does not judge (fewer than 3 members): the ramp and two cycles at the
 #: full amplitude carry every bound its tests assert (the drive is 80 % of a member's cost).

@@ -51,7 +51,7 @@ def make_link_kernel(bending: bool, parallel: bool = True):
         kn_tension = params.link_normal_stiffness
         kn_compression = params.link_normal_stiffness * params.link_compression_factor  # Eq 6
         ks = params.link_shear_stiffness
-        half_compliance = 0.5 / ks
+        half_compliance = 0.5 / ks if ks > 0.0 else 0.0  # a scene without foil links has k_s = 0
         kr = params.link_bending_stiffness
         n_links = first.shape[0]
         n_chunks = sums.shape[0]
