@@ -19,6 +19,7 @@ import numpy as np
 from vppsim.engine.driver import LEDGER_NAMES, Loads, ramp_pressure
 from vppsim.engine.numba import state as engine_state
 from vppsim.engine.numba.kernels.contacts import SUM_SLOTS
+from vppsim.engine.numba.kernels.walls import wall_candidates
 from vppsim.engine.numba.neighbours import build_pairs, empty_pairs
 from vppsim.engine.numba.step import FINISHED, OVERLAP_GUARD, REBUILD_NEIGHBOURS, build_advance
 from vppsim.scene.scene import EffectSet, Motion, ParticleKind, Scene
@@ -128,6 +129,7 @@ class Simulation:
 
     def move_wall(self, wall: int, point: np.ndarray) -> None:
         self.walls.point[wall] = point
+        self._needs_rebuild = True  # the particle-wall list was built for the old place
 
     def remove_cylinder(self) -> None:
         """Take the cylinder away (the fill tube after filling), clearing its contact slots and history.
@@ -137,6 +139,7 @@ class Simulation:
         with self._booking_the_stored_energy_change():
             w = self.walls
             w.cylinder[0] = 0.0
+            self._needs_rebuild = True  # the particle-wall list holds the cylinder's candidates
             for slots in (w.shear_force, w.contact_normal, w.force_on_particle):
                 slots[:, -1] = 0.0
             w.penetration[:, -1] = -1.0
@@ -186,6 +189,9 @@ class Simulation:
             self.pairs = build_pairs(
                 b, self.materials, self.links.partners, self.params.skin, self.effects.hertz_mindlin, self.pairs
             )
+        w = self.walls
+        start, wall = wall_candidates(b.position, b.radius, w.point, w.normal, w.cylinder, self.params.skin)
+        self.walls = w._replace(candidate_start=start, candidate_wall=wall, reference_point=w.point.copy())
         b.reference_position[:] = b.position
         self.neighbour_builds += 1
         self._needs_rebuild = False

@@ -106,6 +106,9 @@ class Walls(NamedTuple):
     penetration: np.ndarray  # (N, W+1) output (<= 0 when not touching)
     elastic_energy: np.ndarray  # (N, W+1) output
     cylinder: np.ndarray  # (5,) radius, E, poisson, tan friction, granules-only flag (1 = fill tube)
+    candidate_start: np.ndarray  # (N+1,) int64 CSR: walls each particle may touch (set at a list build)
+    candidate_wall: np.ndarray  # (K,) int32 wall index (W = the cylinder), grouped by particle
+    reference_point: np.ndarray  # (W, 3) m, the plane points at the last list build
 
 
 class Params(NamedTuple):
@@ -245,6 +248,9 @@ def make_walls(scene: Scene) -> Walls:
         penetration=np.zeros((n, w + 1)),
         elastic_energy=np.zeros((n, w + 1)),
         cylinder=cylinder,
+        candidate_start=np.zeros(n + 1, dtype=np.int64),
+        candidate_wall=np.zeros(0, dtype=np.int32),
+        reference_point=np.array([p.point for p in planes], dtype=np.float64).reshape(w, 3),
     )
 
 

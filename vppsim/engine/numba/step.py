@@ -67,7 +67,8 @@ def build_advance(effects: EffectSet, parallel: bool = True):
     # as its globals once it is defined (see the end of this function)
     def advance(bodies, materials, pairs, sums, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
         dt = params.time_step
-        half_skin_sq = 0.25 * params.skin * params.skin
+        half_skin = 0.5 * params.skin
+        half_skin_sq = half_skin * half_skin
         max_overlap = 0.0
         for step in range(max_steps):
             t = controls.time + step * dt
@@ -93,15 +94,19 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                 controls.gravity_z, drive_velocity, controls.membrane_height,
             )
             max_overlap = max(max_overlap, wall_overlap)
+            plate_moved_far = False
             if DRIVE:
                 plate_points = walls.point
                 plate_motion = walls.motion
                 for w in range(plate_points.shape[0]):
                     if plate_motion[w] == DRIVEN:
                         plate_points[w, 2] += drive_velocity * dt
+                        # the particle-wall list holds while no wall moved more than skin/2 (kernels/walls.py)
+                        if abs(plate_points[w, 2] - walls.reference_point[w, 2]) > half_skin:
+                            plate_moved_far = True
             if max_overlap > max_overlap_ratio:
                 return step + 1, OVERLAP_GUARD, max_overlap
-            if shift_sq > half_skin_sq:
+            if shift_sq > half_skin_sq or plate_moved_far:
                 return step + 1, REBUILD_NEIGHBOURS, max_overlap
         return max_steps, FINISHED, max_overlap
 

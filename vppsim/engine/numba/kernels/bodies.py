@@ -117,6 +117,8 @@ def make_body_kernel(
         wall_penetration = walls.penetration
         wall_elastic = walls.elastic_energy
         cyl = walls.cylinder
+        candidate_start = walls.candidate_start
+        candidate_wall = walls.candidate_wall
         n_planes = wall_point.shape[0]
         dt = params.time_step
         lam = params.local_damping
@@ -161,7 +163,9 @@ def make_body_kernel(
                 if MEMBRANE:
                     if kind[a] == GRANULE and entered[a] == 0 and position[a, 2] + ra <= membrane_height:
                         entered[a] = 1
-                for w in range(n_planes + 1):
+                # only the walls within reach at the last list build (kernels/walls.py); the rest cannot touch
+                for k in range(candidate_start[a], candidate_start[a + 1]):
+                    w = candidate_wall[k]
                     if w < n_planes:
                         if not PLANES:
                             continue
