@@ -197,7 +197,8 @@ class Simulation:
         self._needs_rebuild = False
 
     def _interaction_sums(self) -> np.ndarray:
-        """The pair kernel's per-chunk sums, (chunks, N, 8): one chunk per thread when the kernels run in parallel.
+        """The pair and link kernels' per-chunk sums, (chunks, N, 8): one chunk per thread when the kernels run in
+        parallel.
         They are zero between steps (the body kernel clears what it adds), so a new shape starts from zeros."""
         shape = (self.threads if self.parallel else 1, self.bodies.radius.shape[0], SUM_SLOTS)
         if self.interaction_sums.shape != shape:
