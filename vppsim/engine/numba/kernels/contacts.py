@@ -40,7 +40,7 @@ def pair_coefficients(hertz, owner, other, radius, material, young, ratio, tan_f
     return normal_coefficient, shear_coefficient, pair_tan
 
 
-#: Slots of a body's row in the interaction sums (state.interaction_sums): force, torque, friction dissipation
+#: Slots of a body's row in the interaction sums (Simulation.interaction_sums): force, torque, friction dissipation
 #: and shear-kinematics work of the step's contacts, each body's share.
 FORCE_X, FORCE_Y, FORCE_Z, TORQUE_X, TORQUE_Y, TORQUE_Z, SLIP, KINEMATICS = range(8)
 SUM_SLOTS = 8
