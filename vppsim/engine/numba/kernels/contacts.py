@@ -46,6 +46,28 @@ FORCE_X, FORCE_Y, FORCE_Z, TORQUE_X, TORQUE_Y, TORQUE_Z, SLIP, KINEMATICS = rang
 SUM_SLOTS = 8
 
 
+@numba.njit(inline="always", cache=True)
+def add_to_both(out, a, b, fx, fy, fz, tax, tay, taz, tbx, tby, tbz, slip_each, work_each):
+    """Add one interaction to the rows of bodies a and b in a layer ``out`` (N, 8) of the interaction sums: the
+    force f on a and -f on b, each body's torque, and each body's share of the slip and shear-kinematics work."""
+    out[a, FORCE_X] += fx
+    out[a, FORCE_Y] += fy
+    out[a, FORCE_Z] += fz
+    out[a, TORQUE_X] += tax
+    out[a, TORQUE_Y] += tay
+    out[a, TORQUE_Z] += taz
+    out[a, SLIP] += slip_each
+    out[a, KINEMATICS] += work_each
+    out[b, FORCE_X] -= fx
+    out[b, FORCE_Y] -= fy
+    out[b, FORCE_Z] -= fz
+    out[b, TORQUE_X] += tbx
+    out[b, TORQUE_Y] += tby
+    out[b, TORQUE_Z] += tbz
+    out[b, SLIP] += slip_each
+    out[b, KINEMATICS] += work_each
+
+
 @functools.lru_cache(maxsize=None)
 def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True):
     """Return ``pair_forces(bodies, pairs, sums, dt) -> max overlap ratio`` for the given flags.
@@ -148,26 +170,15 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 cz = nx * fy - ny * fx
                 arm_i = ri - 0.5 * un
                 arm_j = rj - 0.5 * un
-                out[i, FORCE_X] += fx
-                out[i, FORCE_Y] += fy
-                out[i, FORCE_Z] += fz
-                out[i, TORQUE_X] += arm_i * cx
-                out[i, TORQUE_Y] += arm_i * cy
-                out[i, TORQUE_Z] += arm_i * cz
-                out[j, FORCE_X] -= fx
-                out[j, FORCE_Y] -= fy
-                out[j, FORCE_Z] -= fz
-                out[j, TORQUE_X] += arm_j * cx
-                out[j, TORQUE_Y] += arm_j * cy
-                out[j, TORQUE_Z] += arm_j * cz
+                extra_work = 0.0
                 if FRICTION:
                     extra_work = 0.5 * pair_shear_kinematics_work(
                         velocity, spin, i, j, nx, ny, nz, alpha, un, rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt
                     )
-                    out[i, SLIP] += 0.5 * slip
-                    out[j, SLIP] += 0.5 * slip
-                    out[i, KINEMATICS] += extra_work
-                    out[j, KINEMATICS] += extra_work
+                add_to_both(
+                    out, i, j, fx, fy, fz, arm_i * cx, arm_i * cy, arm_i * cz, arm_j * cx, arm_j * cy, arm_j * cz,
+                    0.5 * slip, extra_work,
+                )
             max_overlap = max(max_overlap, chunk_max)
         return max_overlap
 

@@ -12,15 +12,7 @@ import math
 import numba
 
 from vppsim.engine.numba.compile import compile_variant
-from vppsim.engine.numba.kernels.contacts import (
-    FORCE_X,
-    FORCE_Y,
-    FORCE_Z,
-    KINEMATICS,
-    TORQUE_X,
-    TORQUE_Y,
-    TORQUE_Z,
-)
+from vppsim.engine.numba.kernels.contacts import add_to_both
 from vppsim.engine.numba.laws import pair_shear_kinematics_work, rotate_shear, tangential_velocity
 
 
@@ -132,20 +124,10 @@ def make_link_kernel(bending: bool, parallel: bool = True):
                     moment[q, 1] = my
                     moment[q, 2] = mz
                     energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
-                out[a, FORCE_X] += fx
-                out[a, FORCE_Y] += fy
-                out[a, FORCE_Z] += fz
-                out[a, TORQUE_X] += arm_a * cx - mx
-                out[a, TORQUE_Y] += arm_a * cy - my
-                out[a, TORQUE_Z] += arm_a * cz - mz
-                out[a, KINEMATICS] += extra_work
-                out[b, FORCE_X] -= fx
-                out[b, FORCE_Y] -= fy
-                out[b, FORCE_Z] -= fz
-                out[b, TORQUE_X] += arm_b * cx + mx
-                out[b, TORQUE_Y] += arm_b * cy + my
-                out[b, TORQUE_Z] += arm_b * cz + mz
-                out[b, KINEMATICS] += extra_work
+                add_to_both(
+                    out, a, b, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz,
+                    arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, 0.0, extra_work,
+                )
                 elastic[q] = energy
 
     return compile_variant(link_forces, parallel, bending=bending)
