@@ -5,7 +5,9 @@ Scenes:
 * ``column`` — 10 000 granules (r = 1 mm, Table 1 material) poured into a rigid cylinder on a plate
   (``benchmarks/make_column.py``), a random frictional packing at rest;
 * ``quick`` — the whole protocol of studies/quick.yaml; each stage's rate is reported;
-* ``table1`` — the Table 1 damper (9163 foil spheres + granules), timed over the first steps of filling.
+* ``table1`` — the Table 1 damper (9163 foil spheres + granules), timed over the first steps of filling;
+* ``table1-drive`` — the Table 1 damper filled and pressurised (``benchmarks/make_table1_drive.py``), in its drive:
+  the stage that takes most of a Table-1 run, with the drive's numerics (mass scaling, no damping).
 
 Timings are wall-clock and noisy; compare only entries of one run (ratios), never against fixed limits. Each
 entry is the best of ``repeats`` timed windows, taken in turn across the entries (a slow spell of a shared
@@ -19,11 +21,21 @@ import dataclasses
 import time
 from pathlib import Path
 
+import numpy as np
+
 from vppsim.engine.numba.simulation import Simulation
 from vppsim.scene.primitives import poured_column_scene
 from vppsim.scene.scene import Scene
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
+
+#: The Table 1 damper's state at the end of its hold (positions, velocities, spins, link and contact histories;
+#: foil first), written by benchmarks/make_table1_drive.py with the engine of a8be0e5.
+TABLE1_DRIVE = Path(__file__).resolve().parent / "data" / "table1_drive.npz"
+
+#: Drive steps run before timing the Table 1 drive: the first list build and the drive's first motion (the
+#: drive's numerics change the masses the saved velocities met) stay out of the timed windows.
+DRIVE_WARMUP_STEPS = 1_000
 
 #: Column settling before timing (the poured packing is at rest; this builds the shear history).
 SETTLE_STEPS = 2_000
@@ -164,6 +176,74 @@ def bench_study(name: str, study: Path, overrides: list[str], threads: int, step
     return entries
 
 
+def _first_particles(scene: Scene, positions: np.ndarray) -> Scene:
+    """``scene`` with only its first len(``positions``) particles, placed at ``positions`` (N, 3) m, at rest."""
+    n = positions.shape[0]
+    per_particle = {name: getattr(scene, name)[:n] for name in ("radii", "masses", "material", "kind", "motion")}
+    return dataclasses.replace(scene, positions=np.array(positions), velocities=None, **per_particle)
+
+
+def table1_drive(threads: int) -> Simulation:
+    """The Table 1 damper at the end of its hold, set up for the drive as the driver does it (effects, loads, the
+    drive's numerics), after :data:`DRIVE_WARMUP_STEPS` drive steps (not timed).
+
+    The saved state restores every particle's position, velocity and spin, the foil links' shear forces and the
+    shear history of the touching contacts. The study's granules are all alike, so the saved packing's granules
+    are the study's first ones."""
+    from vppsim.engine import driver
+    from vppsim.engine.backend import scene_geometry
+    from vppsim.engine.numba.backend import NumbaBackend
+    from vppsim.engine.numba.neighbours import history_pairs
+    from vppsim.scene.build import build_protocol, build_scene
+    from vppsim.spec.load import load_spec
+
+    spec = load_spec(STUDIES / "paper_table1.yaml", [f"numerics.threads={threads}"])
+    study_scene = build_scene(spec)
+    protocol = build_protocol(spec, study_scene)
+    with np.load(TABLE1_DRIVE) as saved:
+        state = {name: saved[name] for name in saved.files}
+    scene = _first_particles(study_scene, state["positions"])
+    port = NumbaBackend().port(scene, protocol)
+    sim = port.sim
+    sim.bodies.entered[:] = 1  # every saved granule is inside the envelope
+    port.end_fill()
+    run = driver.ProtocolRun(port, dataclasses.asdict(protocol), scene_geometry(scene))
+    run.apply_numerics("oscillate")
+    driver.OscillateStage().begin(run)
+    underpressure = float(state["underpressure"])
+    port.set_loads(pressure=underpressure, pressure_target=underpressure, pressure_rate=0.0)
+    sim.bodies.velocity[:] = state["velocities"]
+    sim.bodies.angular_velocity[:] = state["angular_velocities"]
+    sim.links.shear_force[:] = state["link_shear_force"]
+    sim.links.normal[:] = state["link_normal"]
+    walls = sim.walls
+    particle, slot = state["wall_particle"], state["wall_slot"]
+    walls.shear_force[particle, slot] = state["wall_shear_force"]
+    walls.contact_normal[particle, slot] = state["wall_contact_normal"]
+    walls.penetration[particle, slot] = state["wall_penetration"]
+    # the first neighbour-list build carries this history over (as in the column)
+    sim.pairs = history_pairs(
+        scene.n_particles, state["pair_owner"], state["pair_other"], state["pair_shear_force"], state["pair_normal"],
+        state["pair_penetration"],
+    )
+    port.advance(DRIVE_WARMUP_STEPS)
+    return sim
+
+
+def bench_table1_drive(threads_list: list[int], steps: int, repeats: int = REPEATS) -> list[BenchEntry]:
+    """Rates of the Table 1 drive for each thread count (the best of ``repeats`` windows from the same state)."""
+    simulations = [table1_drive(threads) for threads in threads_list]
+    walls = _best_times(simulations, steps, repeats)
+    return [
+        BenchEntry(
+            "table1-drive", "numba", threads, sim.bodies.radius.shape[0], steps, wall,
+            steps * sim.bodies.radius.shape[0] / wall,
+            note=f"drive, time step {sim.time_step:.3g} s, {sim.contact_count()} contacts",
+        )
+        for threads, sim, wall in zip(threads_list, simulations, walls)
+    ]
+
+
 def run_benchmarks(scenes: list[str], threads_list: list[int], steps: int, repeats: int = REPEATS) -> list[BenchEntry]:
     """All requested benchmark entries, in one process (so their ratios are meaningful); ``repeats`` timed
     windows per column entry."""
@@ -176,8 +256,10 @@ def run_benchmarks(scenes: list[str], threads_list: list[int], steps: int, repea
         elif scene == "table1":
             for threads in threads_list:
                 entries += bench_study("table1", STUDIES / "paper_table1.yaml", [], threads, steps)
+        elif scene == "table1-drive":
+            entries += bench_table1_drive(threads_list, steps, repeats)
         else:
-            raise ValueError(f"unknown benchmark scene {scene!r}; choose from column, quick, table1")
+            raise ValueError(f"unknown benchmark scene {scene!r}; choose from column, quick, table1, table1-drive")
     return entries
 
 

@@ -315,9 +315,9 @@ def backends() -> None:
 
 @app.command()
 def bench(
-    scenes: Annotated[str, typer.Option("--scenes", help="Comma-separated: column, quick, table1.")] = "column",
+    scenes: Annotated[str, typer.Option("--scenes", help="Comma-separated: column, quick, table1, table1-drive.")] = "column",
     threads: Annotated[str, typer.Option("--threads", help="Comma-separated thread counts.")] = "1,2",
-    steps: Annotated[int, typer.Option("--steps", help="Timed steps per entry (column, table1).")] = 1000,
+    steps: Annotated[int, typer.Option("--steps", help="Timed steps per entry (column, table1, table1-drive).")] = 1000,
     repeats: Annotated[
         int, typer.Option("--repeats", min=1, help="Timed windows per column entry, taken in turn; the fastest counts.")
     ] = 3,
@@ -340,7 +340,9 @@ def bench(
     document = {"results": entries, "speedup": None}
     from vppsim.bench import BenchEntry
 
-    document["speedup"] = speedup([BenchEntry(**e) for e in entries if e["backend"] == "numba"])
+    numba_entries = [BenchEntry(**e) for e in entries if e["backend"] == "numba"]
+    document["speedup"] = speedup(numba_entries)
+    document["speedup_by_scene"] = {scene: speedup(numba_entries, scene) for scene in scenes.split(",")}
     if numba_rates and yade_rates:
         document["numba_over_yade"] = {
             str(y["threads"]): next(
@@ -357,8 +359,9 @@ def bench(
             f"{e['scene']:<7} {e['backend']:<6} threads {e['threads']}  {e['particles']:>6} particles  "
             f"{e['particle_steps_per_second']:.3g} particle-steps/s  {e['note']}"
         )
-    if document["speedup"]:
-        typer.echo(f"speed-up on {max(thread_counts)} threads: {document['speedup']:.2f}x")
+    for scene, scene_speedup in document["speedup_by_scene"].items():
+        if scene_speedup:
+            typer.echo(f"{scene}: speed-up on {max(thread_counts)} threads: {scene_speedup:.2f}x")
 
 
 def _register_commands() -> None:

@@ -56,3 +56,25 @@ def test_speedup_is_the_ratio_of_the_two_thread_and_one_thread_rates(bench_run):
     assert bench_document["speedup"] == pytest.approx(
         two["particle_steps_per_second"] / one["particle_steps_per_second"], rel=1e-12
     )
+
+
+def test_the_table1_drive_scene_is_the_saved_packing_in_the_drive_stage():
+    """The table1-drive scene holds the saved pressurised packing (foil first, then the granules inside), with
+    the drive's switches and loads as the driver sets them after the fill: the dominant stage, not a stand-in."""
+    import numpy as np
+
+    from vppsim.bench import TABLE1_DRIVE, table1_drive
+
+    sim = table1_drive(threads=1)
+    with np.load(TABLE1_DRIVE) as saved:
+        n_particles = saved["positions"].shape[0]
+        n_foil = int(saved["n_foil"])
+        underpressure = float(saved["underpressure"])
+    assert sim.bodies.radius.shape[0] == n_particles and n_particles > n_foil == sim.scene.n_foil
+    effects = sim.effects
+    assert effects.drive and effects.pressure and effects.foil_links and effects.granular_contact
+    assert not (effects.fill_membrane or effects.fill_tube or effects.local_damping)
+    assert sim.controls.pressure == sim.controls.pressure_target == underpressure > 0.0
+    assert sim.controls.drive_amplitude > 0.0 and sim.steps > 0
+    # the restored packing is loaded, not loose: more contacts than granules after the warm-up
+    assert sim.contact_count() > n_particles - n_foil

@@ -183,6 +183,27 @@ def empty_pairs(n_particles: int) -> Pairs:
     )
 
 
+def history_pairs(n_particles: int, owner, other, shear_force, normal, penetration) -> Pairs:
+    """A list that holds only the history of the given pairs (P,) (owner < other, sorted by owner, then other:
+    the order of a built list), for :func:`build_pairs` to carry into the next list (a saved state restored)."""
+    owner = np.asarray(owner, dtype=np.int32)
+    row_start = np.zeros(n_particles + 1, dtype=np.int64)
+    np.cumsum(np.bincount(owner, minlength=n_particles), out=row_start[1:])
+    n_pairs = owner.shape[0]
+    return Pairs(
+        row_start=row_start,
+        other=np.asarray(other, dtype=np.int32),
+        owner=owner,
+        normal_coefficient=np.zeros(n_pairs),
+        shear_coefficient=np.zeros(n_pairs),
+        tan_friction=np.zeros(n_pairs),
+        shear_force=np.array(shear_force, dtype=float).reshape(n_pairs, 3),
+        normal=np.array(normal, dtype=float).reshape(n_pairs, 3),
+        penetration=np.array(penetration, dtype=float),
+        elastic_energy=np.zeros(n_pairs),
+    )
+
+
 def build_pairs(bodies, materials, partners, skin: float, hertz: bool, previous: Pairs | None = None) -> Pairs:
     """Build the Verlet half list for the bodies' current positions (``bodies``: state.Bodies), with the contact
     law's per-pair constants (``hertz``: Hertz-Mindlin coefficients, else linear stiffnesses), carrying shear
