@@ -102,6 +102,10 @@ def test_a_task_dask_gives_up_on_as_killedworker_is_retried_here(tmp_path):
         given_up = executor.run(sweep_tasks.die_once, {"dies": str(tmp_path / "given-up")})["dies"]
         assert not given_up.succeeded and given_up.attempts == 1
         assert given_up.error.startswith("KilledWorker: ")
+        # the nanny restarts the killed worker: closing the cluster before that process has started fails in
+        # distributed (nanny.kill joins a process without a pid: "can only join a started process", seen on a
+        # loaded 2-core machine); the restarted worker signing in means its process runs
+        executor.client.wait_for_workers(1, timeout=120)
 
 
 def test_local_workers_get_private_cache_slots_and_their_thread_share(local_executor, tmp_path):
