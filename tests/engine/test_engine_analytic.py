@@ -40,9 +40,10 @@ def test_head_on_collision_time_and_rebound(scenes, steps_per_contact):
     sim = scenes.simulation(scene, dt)
     times, penetration = [], []
     for step in range(3 * steps_per_contact):
+        # u_n of step k (negative: the gap), at the positions x_k = x(k dt) its contact force is evaluated at
+        times.append(step * dt)
+        penetration.append(2 * radius - np.linalg.norm(sim.bodies.position[1] - sim.bodies.position[0]))
         sim.advance(1)
-        times.append(step * dt)  # the contact of step k is evaluated at x_k = x(k dt)
-        penetration.append(sim.pairs.penetration[0])
     times = np.array(times)
     start = crossing_time(times, penetration)
     after = times > start + 0.5 * contact_time

@@ -56,12 +56,19 @@ def run(scenes, scene, *, local_damping=0.3):
     return sim
 
 
-def assert_same_run(first, second):
-    """Every state and accumulator array equal, number for number (signed zeros compare equal)."""
+def assert_same_run(first, second, rtol=0.0):
+    """Every state and accumulator array equal (``rtol`` 0: number for number, signed zeros compare equal), or
+    within ``rtol`` of its largest entry: two compiled variants may fuse different multiply-adds into FMA
+    instructions (compile.KERNEL_OPTIONS; a product used twice is not fused), so their last bits differ (seen:
+    8e-16 m after 1500 steps)."""
     for name in engine_state.Bodies._fields:
         a, b = getattr(first.bodies, name), getattr(second.bodies, name)
-        assert np.array_equal(a, b), f"bodies.{name} differs by up to {np.max(np.abs(a - b)):.3e}"
-    assert first.ledger() == second.ledger()
+        scale = max(float(np.max(np.abs(a), initial=0.0)), float(np.max(np.abs(b), initial=0.0)))
+        assert np.all(np.abs(a - b) <= rtol * scale), f"bodies.{name} differs by up to {np.max(np.abs(a - b)):.3e}"
+    first_ledger, second_ledger = first.ledger()._asdict(), second.ledger()._asdict()
+    scale = max(abs(value) for value in [*first_ledger.values(), *second_ledger.values()])
+    for name, value in first_ledger.items():
+        assert abs(value - second_ledger[name]) <= rtol * scale, (name, value, second_ledger[name])
     assert first.contact_count() == second.contact_count()
     assert first.contacts_seen == second.contacts_seen > 0  # the granules did collide: the comparison means something
 
@@ -89,13 +96,14 @@ def test_damping_with_zero_lambda_is_damping_off(scenes):
 
 
 def test_walls_links_and_pressure_that_never_act_are_absent(scenes):
-    """A cylinder 1 m away, and foil-link/pressure flags on a scene without a foil, change no number."""
+    """A cylinder 1 m away, and foil-link/pressure flags on a scene without a foil, change nothing but rounding
+    (the pressure work uses each step's displacement a second time, so the position update is not fused)."""
     plain = small_box(scenes)
     far_cylinder = CylinderWall(1.0, YOUNG, 0.25, 0.5)
     busy = dataclasses.replace(
         scenes.with_effects(plain, cylinder_wall=True, foil_links=True, pressure=True), cylinder=far_cylinder
     )
-    assert_same_run(run(scenes, plain), run(scenes, busy))
+    assert_same_run(run(scenes, plain), run(scenes, busy), rtol=1e-9)
 
 
 def test_gravity_alone_gives_m_g(scenes):

@@ -39,14 +39,22 @@ def _source_digest() -> str:
 ENGINE_SOURCE_DIGEST = _source_digest()
 
 
+#: Code generation of every kernel. ``error_model="numpy"``: a float division by zero gives inf or NaN (which the
+#: engine's finiteness check catches) instead of a test and a branch before every division in the hot loops.
+#: ``fastmath={"contract"}``: LLVM may fuse a multiply and an add into one FMA instruction (one rounding instead
+#: of two); no other fast-math licence, so NaN and inf keep their meaning and no sum is reordered. Measured on the
+#: column with the branch-free damping, side by side, one thread: 6.6e6 -> 8.0e6 particle-steps/s.
+KERNEL_OPTIONS = {"error_model": "numpy", "fastmath": {"contract"}}
+
+
 def compile_variant(function: Callable, parallel: bool, **flags: bool):
-    """``numba.njit(cache=True, parallel=parallel)`` of ``function`` under a name unique to its flags and to
-    the engine's sources. The flags enter the name as a 12-character digest: spelled out, the time loop's
-    thirteen flags made cache file names of 220 bytes, near the 255 a file system allows."""
+    """``numba.njit(cache=True, parallel=parallel, **KERNEL_OPTIONS)`` of ``function`` under a name unique to
+    its flags and to the engine's sources. The flags enter the name as a 12-character digest: spelled out, the
+    time loop's thirteen flags made cache file names of 220 bytes, near the 255 a file system allows."""
     if not all(isinstance(value, (bool, np.bool_)) for value in flags.values()):
         raise TypeError(f"compile_variant flags must be bools (they name the variant): {flags}")
     spelled = "_".join(f"{name}{int(bool(value))}" for name, value in sorted(flags.items()))
     tag = hashlib.sha1(spelled.encode()).hexdigest()[:12]
     mode = "parallel" if parallel else "serial"
     function.__qualname__ = f"{function.__name__}__{tag}_{mode}_{ENGINE_SOURCE_DIGEST}"
-    return numba.njit(cache=True, parallel=parallel)(function)
+    return numba.njit(cache=True, parallel=parallel, **KERNEL_OPTIONS)(function)

@@ -141,15 +141,14 @@ def pair_shear_kinematics_work(velocity, spin, a, b, nx, ny, nz, alpha, overlap,
 @numba.njit(inline="always", cache=True)
 def tangential_velocity(velocity, spin, a, b, radius_a, radius_b, nx, ny, nz, alpha):
     """Tangential velocity of body b relative to body a at their contact (Yade ScGeom::getIncidentVel with
-    avoidGranularRatcheting: the translational part scaled by alpha = (R_a + R_b)/(R_a + R_b - u_n))."""
-    vx = alpha * (velocity[b, 0] - velocity[a, 0]) - radius_b * (spin[b, 1] * nz - spin[b, 2] * ny) - radius_a * (
-        spin[a, 1] * nz - spin[a, 2] * ny
-    )
-    vy = alpha * (velocity[b, 1] - velocity[a, 1]) - radius_b * (spin[b, 2] * nx - spin[b, 0] * nz) - radius_a * (
-        spin[a, 2] * nx - spin[a, 0] * nz
-    )
-    vz = alpha * (velocity[b, 2] - velocity[a, 2]) - radius_b * (spin[b, 0] * ny - spin[b, 1] * nx) - radius_a * (
-        spin[a, 0] * ny - spin[a, 1] * nx
-    )
+    avoidGranularRatcheting: the translational part scaled by alpha = (R_a + R_b)/(R_a + R_b - u_n)).
+
+    v = alpha (v_b - v_a) - (R_a ω_a + R_b ω_b) × n, then without its normal part (one cross product, not two)."""
+    wx = radius_a * spin[a, 0] + radius_b * spin[b, 0]
+    wy = radius_a * spin[a, 1] + radius_b * spin[b, 1]
+    wz = radius_a * spin[a, 2] + radius_b * spin[b, 2]
+    vx = alpha * (velocity[b, 0] - velocity[a, 0]) - (wy * nz - wz * ny)
+    vy = alpha * (velocity[b, 1] - velocity[a, 1]) - (wz * nx - wx * nz)
+    vz = alpha * (velocity[b, 2] - velocity[a, 2]) - (wx * ny - wy * nx)
     vn = vx * nx + vy * ny + vz * nz
     return vx - vn * nx, vy - vn * ny, vz - vn * nz

@@ -64,7 +64,7 @@ class Pairs(NamedTuple):
     tan_friction: np.ndarray  # (P,) tan φ of the pair (the smaller of the two materials'), set at the build
     shear_force: np.ndarray  # (P, 3) N, Yade's incrementally updated shear force (history)
     normal: np.ndarray  # (P, 3) contact normal of the last step (history, for the frame rotation)
-    penetration: np.ndarray  # (P,) m, u_n (<= 0 when not touching)
+    penetration: np.ndarray  # (P,) m, u_n while touching; -1 when not (the gap itself is not computed)
     elastic_energy: np.ndarray  # (P,) J
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import inspect
 import types
 
 import numba
@@ -31,34 +32,28 @@ OVERLAP_GUARD = 2
 DRIVEN = 2  # Motion.DRIVEN
 
 
+def _subset(flags: dict[str, bool], factory) -> dict[str, bool]:
+    """The effect flags a kernel factory takes: its parameters are named as the EffectSet fields."""
+    names = inspect.signature(factory.__wrapped__).parameters
+    return {name: value for name, value in flags.items() if name in names}
+
+
 @functools.lru_cache(maxsize=None)
 def build_advance(effects: EffectSet, parallel: bool = True):
     """Compile (once per EffectSet and parallel/serial choice) the multi-step loop for a scene's effects.
 
     Serial kernels win on small scenes, where launching a parallel region costs more than the work in it.
     """
-    CONTACTS = effects.granular_contact
-    LINKS = effects.foil_links
+    GRANULAR_CONTACT = effects.granular_contact
+    FOIL_LINKS = effects.foil_links
     PRESSURE = effects.pressure
     DRIVE = effects.drive
+    flags = dataclasses.asdict(effects)
     kernels = {
-        "pair_forces": make_pair_kernel(effects.friction, effects.hertz_mindlin, parallel),
-        "link_forces": make_link_kernel(effects.foil_bending, parallel),
+        "pair_forces": make_pair_kernel(**_subset(flags, make_pair_kernel), parallel=parallel),
+        "link_forces": make_link_kernel(**_subset(flags, make_link_kernel), parallel=parallel),
         "pressure_forces": make_pressure_kernel(parallel),
-        "advance_bodies": make_body_kernel(
-            contacts=effects.granular_contact,
-            links=effects.foil_links,
-            pressure=effects.pressure,
-            planes=effects.plane_walls,
-            cylinder=effects.cylinder_wall or effects.fill_tube,
-            membrane=effects.fill_membrane,
-            friction=effects.friction,
-            hertz_mindlin=effects.hertz_mindlin,
-            gravity=effects.gravity,
-            damping=effects.local_damping,
-            drive=effects.drive,
-            parallel=parallel,
-        ),
+        "advance_bodies": make_body_kernel(**_subset(flags, make_body_kernel), parallel=parallel),
         "ramp_pressure": numba.njit(cache=True)(driver.ramp_pressure),
         "drive_position": numba.njit(cache=True)(driver.drive_position),
     }
@@ -72,9 +67,9 @@ def build_advance(effects: EffectSet, parallel: bool = True):
         max_overlap = 0.0
         for step in range(max_steps):
             t = controls.time + step * dt
-            if CONTACTS:
+            if GRANULAR_CONTACT:
                 max_overlap = pair_forces(bodies, pairs, sums, dt)
-            if LINKS:
+            if FOIL_LINKS:
                 link_forces(bodies, links, sums, params)
             if PRESSURE:
                 p = ramp_pressure(controls.pressure, controls.pressure_rate, controls.pressure_target, step, dt)

@@ -33,47 +33,47 @@ GRANULE = 0
 
 @numba.njit(inline="always", cache=True)
 def _damp(acceleration, velocity, dt, damping):
-    """Yade's Cundall local damping of one component: a (1 - λ sign(a (v + a dt/2)))."""
+    """Yade's Cundall local damping of one component: a (1 - λ sign(a (v + a dt/2))).
+
+    Branch-free: the sign of the product is random from component to component, so branches on it mispredict."""
     product = acceleration * (velocity + 0.5 * dt * acceleration)
-    if product > 0.0:
-        return acceleration * (1.0 - damping)
-    if product < 0.0:
-        return acceleration * (1.0 + damping)
-    return acceleration
+    sign = (product > 0.0) - (product < 0.0)
+    return acceleration * (1.0 - damping * sign)
 
 
 @functools.lru_cache(maxsize=None)
 def make_body_kernel(
-    contacts: bool,
-    links: bool,
+    granular_contact: bool,
+    foil_links: bool,
     pressure: bool,
-    planes: bool,
-    cylinder: bool,
-    membrane: bool,
+    plane_walls: bool,
+    cylinder_wall: bool,
+    fill_tube: bool,
+    fill_membrane: bool,
     friction: bool,
     hertz_mindlin: bool,
     gravity: bool,
-    damping: bool,
+    local_damping: bool,
     drive: bool,
     parallel: bool = True,
 ):
     """Return ``advance_bodies(bodies, materials, sums, centres, walls, params, gravity_z, drive_velocity,
-    membrane_height)``.
+    membrane_height)`` for the given effects (each flag is the EffectSet field of that name).
 
     ``sums`` (chunks, N, 8) holds what the pair and link kernels added per chunk (kernels/contacts.py); each body
     adds its rows in chunk order and clears them. Returns the largest squared displacement since the last neighbour-list
     build and the largest wall overlap ratio.
     """
-    CONTACTS = contacts
-    LINKS = links
+    GRANULAR_CONTACT = granular_contact
+    FOIL_LINKS = foil_links
     PRESSURE = pressure
-    PLANES = planes
-    CYLINDER = cylinder
-    MEMBRANE = membrane
+    PLANE_WALLS = plane_walls
+    CYLINDER = cylinder_wall or fill_tube  # the fill tube is a cylinder wall that touches granules only
+    FILL_MEMBRANE = fill_membrane
     FRICTION = friction
-    HERTZ = hertz_mindlin
+    HERTZ_MINDLIN = hertz_mindlin
     GRAVITY = gravity
-    DAMPING = damping
+    LOCAL_DAMPING = local_damping
     DRIVE = drive
 
     def advance_bodies(bodies, materials, sums, centres, walls, params, gravity_z, drive_velocity, membrane_height):
@@ -133,7 +133,7 @@ def make_body_kernel(
             tz = 0.0
             ra = radius[a]
             extra_work = 0.0  # shear kinematics work of this body's contacts and links, half of each
-            if CONTACTS or LINKS:
+            if GRANULAR_CONTACT or FOIL_LINKS:
                 # the pair and link kernels' layers, in chunk order, each cleared for the next step
                 slip = 0.0
                 for chunk in range(n_chunks):
@@ -158,16 +158,16 @@ def make_body_kernel(
                     pfy = centre_force[c, 1]
                     pfz = centre_force[c, 2]
             plate_fz = 0.0  # force of driven plates on this particle (z), for the drive work
-            if PLANES or CYLINDER:
+            if PLANE_WALLS or CYLINDER:
                 ma = material[a]
-                if MEMBRANE:
+                if FILL_MEMBRANE:
                     if kind[a] == GRANULE and entered[a] == 0 and position[a, 2] + ra <= membrane_height:
                         entered[a] = 1
                 # only the walls within reach at the last list build (kernels/walls.py); the rest cannot touch
                 for k in range(candidate_start[a], candidate_start[a + 1]):
                     w = candidate_wall[k]
                     if w < n_planes:
-                        if not PLANES:
+                        if not PLANE_WALLS:
                             continue
                         if wall_active[w] == 0 or (wall_is_membrane[w] != 0 and entered[a] == 0):
                             if wall_penetration[a, w] <= 0.0:
@@ -227,7 +227,7 @@ def make_body_kernel(
                     # the linear law: the sphere radius on both sides (Yade's convention); Hertz: a sphere on a
                     # flat, R* = R (the cylinder's curvature, R_c >> R, is neglected)
                     normal_coefficient, shear_coefficient = contact_coefficients(
-                        HERTZ, young[ma], ratio[ma], ra, e_wall, nu_wall, ra, ra
+                        HERTZ_MINDLIN, young[ma], ratio[ma], ra, e_wall, nu_wall, ra, ra
                     )
                     rotated_x = 0.0
                     rotated_y = 0.0
@@ -254,7 +254,7 @@ def make_body_kernel(
                         vty = vy - vn * ny
                         vtz = vz - vn * nz
                     normal_force, fsx, fsy, fsz, slip_wall, energy = contact_force(
-                        HERTZ, FRICTION, un, normal_coefficient, shear_coefficient, min(tan_friction[ma], tan_wall),
+                        HERTZ_MINDLIN, FRICTION, un, normal_coefficient, shear_coefficient, min(tan_friction[ma], tan_wall),
                         rotated_x, rotated_y, rotated_z, vtx, vty, vtz, dt,
                     )
                     if FRICTION:
@@ -310,7 +310,7 @@ def make_body_kernel(
                 vx0 = velocity[a, 0]
                 vy0 = velocity[a, 1]
                 vz0 = velocity[a, 2]
-                if DAMPING:
+                if LOCAL_DAMPING:
                     dax = _damp(ax, vx0, dt, lam)
                     day = _damp(ay, vy0, dt, lam)
                     daz = _damp(az, vz0, dt, lam)
@@ -342,7 +342,7 @@ def make_body_kernel(
                 bx = tx * inv_i
                 by = ty * inv_i
                 bz = tz * inv_i
-                if DAMPING:
+                if LOCAL_DAMPING:
                     wx0 = spin[a, 0]
                     wy0 = spin[a, 1]
                     wz0 = spin[a, 2]
@@ -381,15 +381,16 @@ def make_body_kernel(
     return compile_variant(
         advance_bodies,
         parallel,
-        contacts=contacts,
-        links=links,
+        granular_contact=granular_contact,
+        foil_links=foil_links,
         pressure=pressure,
-        planes=planes,
-        cylinder=cylinder,
-        membrane=membrane,
+        plane_walls=plane_walls,
+        cylinder_wall=cylinder_wall,
+        fill_tube=fill_tube,
+        fill_membrane=fill_membrane,
         friction=friction,
-        hertz=hertz_mindlin,
+        hertz_mindlin=hertz_mindlin,
         gravity=gravity,
-        damping=damping,
+        local_damping=local_damping,
         drive=drive,
     )

@@ -70,7 +70,7 @@ def add_to_both(out, a, b, fx, fy, fz, tax, tay, taz, tbx, tby, tbz, slip_each, 
 
 @functools.lru_cache(maxsize=None)
 def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True):
-    """Return ``pair_forces(bodies, pairs, sums, dt) -> max overlap ratio`` for the given flags.
+    """Return ``pair_forces(bodies, pairs, sums, dt) -> max overlap ratio`` for the given effects (EffectSet fields).
 
     The pairs are cut into ``sums.shape[0]`` fixed chunks of consecutive pairs, one per thread. A chunk adds
     each touching pair's force, torque, slip and shear-kinematics work to both bodies' rows in its own layer
@@ -79,7 +79,7 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
     Per pair only the history (shear force, normal), u_n and the stored energy are written.
     """
     FRICTION = friction
-    HERTZ = hertz_mindlin
+    HERTZ_MINDLIN = hertz_mindlin
 
     def pair_forces(bodies, pairs, sums, dt):
         position = bodies.position
@@ -112,10 +112,10 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 touch = ri + rj
                 dist_sq = dx * dx + dy * dy + dz * dz
                 if dist_sq >= touch * touch:
-                    was_touching = penetration[p] > 0.0
-                    penetration[p] = touch - math.sqrt(dist_sq)
-                    if was_touching:
+                    # most listed pairs do not touch: no square root, and no write unless the pair just separated
+                    if penetration[p] > 0.0:
                         # Yade erases a separated interaction: its shear history is gone.
+                        penetration[p] = -1.0
                         shear[p, 0] = 0.0
                         shear[p, 1] = 0.0
                         shear[p, 2] = 0.0
@@ -151,7 +151,7 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                     # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
                     tx, ty, tz = tangential_velocity(velocity, spin, i, j, ri, rj, nx, ny, nz, alpha)
                 normal_force, fsx, fsy, fsz, slip, energy = contact_force(
-                    HERTZ, FRICTION, un, normal_coefficient[p], shear_coefficient[p], tan_friction[p],
+                    HERTZ_MINDLIN, FRICTION, un, normal_coefficient[p], shear_coefficient[p], tan_friction[p],
                     rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,
                 )
                 shear[p, 0] = fsx
@@ -182,4 +182,4 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
             max_overlap = max(max_overlap, chunk_max)
         return max_overlap
 
-    return compile_variant(pair_forces, parallel, friction=friction, hertz=hertz_mindlin)
+    return compile_variant(pair_forces, parallel, friction=friction, hertz_mindlin=hertz_mindlin)

@@ -17,14 +17,14 @@ from vppsim.engine.numba.laws import pair_shear_kinematics_work, rotate_shear, t
 
 
 @functools.lru_cache(maxsize=None)
-def make_link_kernel(bending: bool, parallel: bool = True):
+def make_link_kernel(foil_bending: bool, parallel: bool = True):
     """Return ``link_forces(bodies, links, sums, params)``.
 
     Like the pair kernel, the links are cut into ``sums.shape[0]`` fixed chunks; a chunk adds each link's
     force, torque and shear-kinematics work to both particles' rows in its layer ``sums[chunk]`` and writes the
     link's own slots (history, force on the first particle, stored energy); no writes race.
     """
-    BENDING = bending
+    FOIL_BENDING = foil_bending
 
     def link_forces(bodies, links, sums, params):
         position = bodies.position
@@ -110,7 +110,7 @@ def make_link_kernel(bending: bool, parallel: bool = True):
                 mx = 0.0
                 my = 0.0
                 mz = 0.0
-                if BENDING:
+                if FOIL_BENDING:
                     # incremental bending moment from the tangential relative spin, carried with the frame
                     mx, my, mz = rotate_shear(moment[q, 0], moment[q, 1], moment[q, 2], ox, oy, oz, nx, ny, nz, twist)
                     wx = spin[b, 0] - spin[a, 0]
@@ -130,4 +130,4 @@ def make_link_kernel(bending: bool, parallel: bool = True):
                 )
                 elastic[q] = energy
 
-    return compile_variant(link_forces, parallel, bending=bending)
+    return compile_variant(link_forces, parallel, foil_bending=foil_bending)
