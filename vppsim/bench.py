@@ -183,9 +183,10 @@ def _first_particles(scene: Scene, positions: np.ndarray) -> Scene:
     return dataclasses.replace(scene, positions=np.array(positions), velocities=None, **per_particle)
 
 
-def table1_drive(threads: int) -> Simulation:
+def table1_drive(threads: int, overrides: tuple[str, ...] = ()) -> Simulation:
     """The Table 1 damper at the end of its hold, set up for the drive as the driver does it (effects, loads, the
-    drive's numerics), after :data:`DRIVE_WARMUP_STEPS` drive steps (not timed).
+    drive's numerics; ``overrides``: further ``field=value`` settings of the study), after
+    :data:`DRIVE_WARMUP_STEPS` drive steps (not timed).
 
     The saved state restores every particle's position, velocity and spin, the foil links' shear forces and the
     shear history of the touching contacts. The study's granules are all alike, so the saved packing's granules
@@ -197,7 +198,7 @@ def table1_drive(threads: int) -> Simulation:
     from vppsim.scene.build import build_protocol, build_scene
     from vppsim.spec.load import load_spec
 
-    spec = load_spec(STUDIES / "paper_table1.yaml", [f"numerics.threads={threads}"])
+    spec = load_spec(STUDIES / "paper_table1.yaml", [f"numerics.threads={threads}", *overrides])
     study_scene = build_scene(spec)
     protocol = build_protocol(spec, study_scene)
     with np.load(TABLE1_DRIVE) as saved:

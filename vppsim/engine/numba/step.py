@@ -67,10 +67,12 @@ def build_advance(effects: EffectSet, parallel: bool = True):
         max_overlap = 0.0
         for step in range(max_steps):
             t = controls.time + step * dt
+            # the stored energies and the link forces are read only between calls: the last step writes them
+            last_step = step == max_steps - 1
             if GRANULAR_CONTACT:
-                max_overlap = pair_forces(bodies, pairs, sums, dt)
+                max_overlap = pair_forces(bodies, pairs, sums, dt, last_step)
             if FOIL_LINKS:
-                link_forces(bodies, links, sums, params)
+                link_forces(bodies, links, sums, params, last_step)
             if PRESSURE:
                 p = ramp_pressure(controls.pressure, controls.pressure_rate, controls.pressure_target, step, dt)
                 pressure_forces(bodies, centres, p)

@@ -19,6 +19,7 @@ from vppsim.engine.numba.kernels.contacts import (
     FORCE_Z,
     KINEMATICS,
     SLIP,
+    SUM_SLOTS,
     TORQUE_X,
     TORQUE_Y,
     TORQUE_Z,
@@ -134,19 +135,21 @@ def make_body_kernel(
             ra = radius[a]
             extra_work = 0.0  # shear kinematics work of this body's contacts and links, half of each
             if GRANULAR_CONTACT or FOIL_LINKS:
-                # the pair and link kernels' layers, in chunk order, each cleared for the next step
+                # the pair and link kernels' layers, in chunk order, each cleared for the next step; indexed
+                # element by element: a row view and its slice assignment cost as much again (measured: 120 against
+                # 59 us a step for 10 949 bodies, one layer)
                 slip = 0.0
                 for chunk in range(n_chunks):
-                    row = sums[chunk, a]
-                    fx += row[FORCE_X]
-                    fy += row[FORCE_Y]
-                    fz += row[FORCE_Z]
-                    tx += row[TORQUE_X]
-                    ty += row[TORQUE_Y]
-                    tz += row[TORQUE_Z]
-                    slip += row[SLIP]
-                    extra_work += row[KINEMATICS]
-                    row[:] = 0.0
+                    fx += sums[chunk, a, FORCE_X]
+                    fy += sums[chunk, a, FORCE_Y]
+                    fz += sums[chunk, a, FORCE_Z]
+                    tx += sums[chunk, a, TORQUE_X]
+                    ty += sums[chunk, a, TORQUE_Y]
+                    tz += sums[chunk, a, TORQUE_Z]
+                    slip += sums[chunk, a, SLIP]
+                    extra_work += sums[chunk, a, KINEMATICS]
+                    for slot in range(SUM_SLOTS):
+                        sums[chunk, a, slot] = 0.0
                 friction_dissipation[a] += slip
             pfx = 0.0
             pfy = 0.0

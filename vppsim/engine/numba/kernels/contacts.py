@@ -70,18 +70,20 @@ def add_to_both(out, a, b, fx, fy, fz, tax, tay, taz, tbx, tby, tbz, slip_each, 
 
 @functools.lru_cache(maxsize=None)
 def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True):
-    """Return ``pair_forces(bodies, pairs, sums, dt) -> max overlap ratio`` for the given effects (EffectSet fields).
+    """Return ``pair_forces(bodies, pairs, sums, dt, store_energy) -> max overlap ratio`` for the given effects
+    (EffectSet fields).
 
     The pairs are cut into ``sums.shape[0]`` fixed chunks of consecutive pairs, one per thread. A chunk adds
     each touching pair's force, torque, slip and shear-kinematics work to both bodies' rows in its own layer
     ``sums[chunk]`` (Newton's third law: one evaluation per pair, no gather); the body kernel adds the layers
     in chunk order. Writes never race and every sum has a fixed order, so a thread count gives one result.
-    Per pair only the history (shear force, normal), u_n and the stored energy are written.
+    Per pair only the history (shear force, normal) and u_n are written, and the stored energy when
+    ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
     """
     FRICTION = friction
     HERTZ_MINDLIN = hertz_mindlin
 
-    def pair_forces(bodies, pairs, sums, dt):
+    def pair_forces(bodies, pairs, sums, dt, store_energy):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
@@ -160,7 +162,8 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 last_normal[p, 0] = nx
                 last_normal[p, 1] = ny
                 last_normal[p, 2] = nz
-                elastic[p] = energy
+                if store_energy:
+                    elastic[p] = energy
                 fx = -(normal_force * nx + fsx)
                 fy = -(normal_force * ny + fsy)
                 fz = -(normal_force * nz + fsz)

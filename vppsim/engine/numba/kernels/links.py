@@ -18,15 +18,16 @@ from vppsim.engine.numba.laws import pair_shear_kinematics_work, rotate_shear, t
 
 @functools.lru_cache(maxsize=None)
 def make_link_kernel(foil_bending: bool, parallel: bool = True):
-    """Return ``link_forces(bodies, links, sums, params)``.
+    """Return ``link_forces(bodies, links, sums, params, store_outputs)``.
 
     Like the pair kernel, the links are cut into ``sums.shape[0]`` fixed chunks; a chunk adds each link's
     force, torque and shear-kinematics work to both particles' rows in its layer ``sums[chunk]`` and writes the
-    link's own slots (history, force on the first particle, stored energy); no writes race.
+    link's own history; no writes race. The outputs (force on the first particle, stored energy) are written
+    when ``store_outputs``: they are read only between calls, and the time loop asks for them on a call's last step.
     """
     FOIL_BENDING = foil_bending
 
-    def link_forces(bodies, links, sums, params):
+    def link_forces(bodies, links, sums, params, store_outputs):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
@@ -95,13 +96,13 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                 last_normal[q, 0] = nx
                 last_normal[q, 1] = ny
                 last_normal[q, 2] = nz
-                energy = 0.5 * kn * un * un + half_compliance * (fsx * fsx + fsy * fsy + fsz * fsz)
                 fx = -(normal_force * nx + fsx)
                 fy = -(normal_force * ny + fsy)
                 fz = -(normal_force * nz + fsz)
-                force_out[q, 0] = fx
-                force_out[q, 1] = fy
-                force_out[q, 2] = fz
+                if store_outputs:
+                    force_out[q, 0] = fx
+                    force_out[q, 1] = fy
+                    force_out[q, 2] = fz
                 arm_a = ra - 0.5 * geometric_overlap
                 arm_b = rb - 0.5 * geometric_overlap
                 cx = ny * fz - nz * fy
@@ -123,11 +124,14 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                     moment[q, 0] = mx
                     moment[q, 1] = my
                     moment[q, 2] = mz
-                    energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
                 add_to_both(
                     out, a, b, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz,
                     arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, 0.0, extra_work,
                 )
-                elastic[q] = energy
+                if store_outputs:
+                    energy = 0.5 * kn * un * un + half_compliance * (fsx * fsx + fsy * fsy + fsz * fsz)
+                    if FOIL_BENDING:
+                        energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
+                    elastic[q] = energy
 
     return compile_variant(link_forces, parallel, foil_bending=foil_bending)
