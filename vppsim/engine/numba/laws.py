@@ -128,27 +128,15 @@ def shear_kinematics_work(alpha, overlap, dvx, dvy, dvz, wx, wy, wz, nx, ny, nz,
 
 
 @numba.njit(inline="always", cache=True)
-def pair_shear_kinematics_work(velocity, spin, a, b, nx, ny, nz, alpha, overlap, old_x, old_y, old_z, fx, fy, fz, dt):
-    """:func:`shear_kinematics_work` of bodies a and b, read from the velocity and spin arrays."""
-    return shear_kinematics_work(
-        alpha, overlap,
-        velocity[b, 0] - velocity[a, 0], velocity[b, 1] - velocity[a, 1], velocity[b, 2] - velocity[a, 2],
-        spin[a, 0] + spin[b, 0], spin[a, 1] + spin[b, 1], spin[a, 2] + spin[b, 2],
-        nx, ny, nz, old_x, old_y, old_z, fx, fy, fz, dt,
-    )
-
-
-@numba.njit(inline="always", cache=True)
-def tangential_velocity(velocity, spin, a, b, radius_a, radius_b, nx, ny, nz, alpha):
+def tangential_velocity(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, alpha):
     """Tangential velocity of body b relative to body a at their contact (Yade ScGeom::getIncidentVel with
-    avoidGranularRatcheting: the translational part scaled by alpha = (R_a + R_b)/(R_a + R_b - u_n)).
+    avoidGranularRatcheting: the translational part scaled by alpha = (R_a + R_b)/(R_a + R_b - u_n)), from the
+    relative velocity dv = v_b - v_a and the radius-weighted spin w = R_a ω_a + R_b ω_b (a wall: R_a ω_a).
 
-    v = alpha (v_b - v_a) - (R_a ω_a + R_b ω_b) × n, then without its normal part (one cross product, not two)."""
-    wx = radius_a * spin[a, 0] + radius_b * spin[b, 0]
-    wy = radius_a * spin[a, 1] + radius_b * spin[b, 1]
-    wz = radius_a * spin[a, 2] + radius_b * spin[b, 2]
-    vx = alpha * (velocity[b, 0] - velocity[a, 0]) - (wy * nz - wz * ny)
-    vy = alpha * (velocity[b, 1] - velocity[a, 1]) - (wz * nx - wx * nz)
-    vz = alpha * (velocity[b, 2] - velocity[a, 2]) - (wx * ny - wy * nx)
+    v = alpha dv - w × n, then without its normal part (one cross product, not two). The kernels load each
+    body's velocity and spin once and pass the differences and sums here and to :func:`shear_kinematics_work`."""
+    vx = alpha * dvx - (wy * nz - wz * ny)
+    vy = alpha * dvy - (wz * nx - wx * nz)
+    vz = alpha * dvz - (wx * ny - wy * nx)
     vn = vx * nx + vy * ny + vz * nz
     return vx - vn * nx, vy - vn * ny, vz - vn * nz

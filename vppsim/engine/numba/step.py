@@ -67,7 +67,8 @@ def build_advance(effects: EffectSet, parallel: bool = True):
         max_overlap = 0.0
         for step in range(max_steps):
             t = controls.time + step * dt
-            # the stored energies and the link forces are read only between calls: the last step writes them
+            # the stored energies and the forces on bodies, links and wall contacts are read only between calls: the
+            # last step writes them
             last_step = step == max_steps - 1
             if GRANULAR_CONTACT:
                 max_overlap = pair_forces(bodies, pairs, sums, dt, last_step)
@@ -88,7 +89,7 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                 ) / dt
             shift_sq, wall_overlap = advance_bodies(
                 bodies, materials, sums, centres, walls, params,
-                controls.gravity_z, drive_velocity, controls.membrane_height,
+                controls.gravity_z, drive_velocity, controls.membrane_height, last_step,
             )
             max_overlap = max(max_overlap, wall_overlap)
             plate_moved_far = False

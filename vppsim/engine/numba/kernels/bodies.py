@@ -59,11 +59,13 @@ def make_body_kernel(
     parallel: bool = True,
 ):
     """Return ``advance_bodies(bodies, materials, sums, centres, walls, params, gravity_z, drive_velocity,
-    membrane_height)`` for the given effects (each flag is the EffectSet field of that name).
+    membrane_height, store_outputs)`` for the given effects (each flag is the EffectSet field of that name).
 
     ``sums`` (chunks, N, 8) holds what the pair and link kernels added per chunk (kernels/contacts.py); each body
     adds its rows in chunk order and clears them. Returns the largest squared displacement since the last neighbour-list
-    build and the largest wall overlap ratio.
+    build and the largest wall overlap ratio. The outputs — each body's force and torque, each wall contact's force
+    and stored energy — are read only between calls and written when ``store_outputs`` (the time loop asks on a
+    call's last step); a wall contact that opens or is switched off clears its slots whenever that happens.
     """
     GRANULAR_CONTACT = granular_contact
     FOIL_LINKS = foil_links
@@ -77,7 +79,9 @@ def make_body_kernel(
     LOCAL_DAMPING = local_damping
     DRIVE = drive
 
-    def advance_bodies(bodies, materials, sums, centres, walls, params, gravity_z, drive_velocity, membrane_height):
+    def advance_bodies(
+        bodies, materials, sums, centres, walls, params, gravity_z, drive_velocity, membrane_height, store_outputs
+    ):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
@@ -278,11 +282,12 @@ def make_body_kernel(
                     wfx = -(normal_force * nx + fsx)
                     wfy = -(normal_force * ny + fsy)
                     wfz = -(normal_force * nz + fsz)
-                    wall_force[a, w, 0] = wfx
-                    wall_force[a, w, 1] = wfy
-                    wall_force[a, w, 2] = wfz
                     wall_penetration[a, w] = un
-                    wall_elastic[a, w] = energy
+                    if store_outputs:
+                        wall_force[a, w, 0] = wfx
+                        wall_force[a, w, 1] = wfy
+                        wall_force[a, w, 2] = wfz
+                        wall_elastic[a, w] = energy
                     arm = ra - 0.5 * un
                     fx += wfx
                     fy += wfy
@@ -296,12 +301,13 @@ def make_body_kernel(
             fx += pfx
             fy += pfy
             fz += pfz
-            force[a, 0] = fx
-            force[a, 1] = fy
-            force[a, 2] = fz
-            torque[a, 0] = tx
-            torque[a, 1] = ty
-            torque[a, 2] = tz
+            if store_outputs:
+                force[a, 0] = fx
+                force[a, 1] = fy
+                force[a, 2] = fz
+                torque[a, 0] = tx
+                torque[a, 1] = ty
+                torque[a, 2] = tz
             state = motion[a]
             if state == FREE:
                 inv_m = 1.0 / mass[a]

@@ -12,8 +12,8 @@ from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.laws import (
     contact_coefficients,
     contact_force,
-    pair_shear_kinematics_work,
     rotate_shear,
+    shear_kinematics_work,
     tangential_velocity,
 )
 
@@ -47,25 +47,17 @@ SUM_SLOTS = 8
 
 
 @numba.njit(inline="always", cache=True)
-def add_to_both(out, a, b, fx, fy, fz, tax, tay, taz, tbx, tby, tbz, slip_each, work_each):
-    """Add one interaction to the rows of bodies a and b in a layer ``out`` (N, 8) of the interaction sums: the
-    force f on a and -f on b, each body's torque, and each body's share of the slip and shear-kinematics work."""
+def add_to_row(out, a, fx, fy, fz, tx, ty, tz, slip, work):
+    """Add a force, a torque, a slip dissipation and a shear-kinematics work to body a's row of a layer ``out``
+    (N, 8) of the interaction sums."""
     out[a, FORCE_X] += fx
     out[a, FORCE_Y] += fy
     out[a, FORCE_Z] += fz
-    out[a, TORQUE_X] += tax
-    out[a, TORQUE_Y] += tay
-    out[a, TORQUE_Z] += taz
-    out[a, SLIP] += slip_each
-    out[a, KINEMATICS] += work_each
-    out[b, FORCE_X] -= fx
-    out[b, FORCE_Y] -= fy
-    out[b, FORCE_Z] -= fz
-    out[b, TORQUE_X] += tbx
-    out[b, TORQUE_Y] += tby
-    out[b, TORQUE_Z] += tbz
-    out[b, SLIP] += slip_each
-    out[b, KINEMATICS] += work_each
+    out[a, TORQUE_X] += tx
+    out[a, TORQUE_Y] += ty
+    out[a, TORQUE_Z] += tz
+    out[a, SLIP] += slip
+    out[a, KINEMATICS] += work
 
 
 @functools.lru_cache(maxsize=None)
@@ -75,8 +67,7 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
 
     The pairs are cut into ``sums.shape[0]`` fixed chunks of consecutive pairs, one per thread. A chunk adds
     each touching pair's force, torque, slip and shear-kinematics work to both bodies' rows in its own layer
-    ``sums[chunk]`` (Newton's third law: one evaluation per pair, no gather); the body kernel adds the layers
-    in chunk order. Writes never race and every sum has a fixed order, so a thread count gives one result.
+    ``sums[chunk]`` (Newton's third law: one evaluation per pair, no gather); the body kernel adds the layers in chunk order. Writes never race and every sum has a fixed order, so a thread count gives one result.
     Per pair only the history (shear force, normal) and u_n are written, and the stored energy when
     ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
     """
@@ -138,20 +129,35 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 ty = 0.0
                 tz = 0.0
                 alpha = touch * inv_dist
+                dvx = dvy = dvz = sx = sy = sz = 0.0
                 if FRICTION:
+                    # each body's velocity and spin loaded once, for the frame, the spring and the work
+                    dvx = velocity[j, 0] - velocity[i, 0]
+                    dvy = velocity[j, 1] - velocity[i, 1]
+                    dvz = velocity[j, 2] - velocity[i, 2]
+                    wix = spin[i, 0]
+                    wiy = spin[i, 1]
+                    wiz = spin[i, 2]
+                    wjx = spin[j, 0]
+                    wjy = spin[j, 1]
+                    wjz = spin[j, 2]
+                    sx = wix + wjx
+                    sy = wiy + wjy
+                    sz = wiz + wjz
                     # ScGeom::precompute: rotate the history with the frame (Yade)
                     ox = last_normal[p, 0]
                     oy = last_normal[p, 1]
                     oz = last_normal[p, 2]
-                    twist = 0.5 * dt * (
-                        ox * (spin[i, 0] + spin[j, 0]) + oy * (spin[i, 1] + spin[j, 1]) + oz * (spin[i, 2] + spin[j, 2])
-                    )
+                    twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
                     rotated_x, rotated_y, rotated_z = rotate_shear(
                         shear[p, 0], shear[p, 1], shear[p, 2], ox, oy, oz, nx, ny, nz, twist
                     )
                     # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
                     # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
-                    tx, ty, tz = tangential_velocity(velocity, spin, i, j, ri, rj, nx, ny, nz, alpha)
+                    tx, ty, tz = tangential_velocity(
+                        dvx, dvy, dvz, ri * wix + rj * wjx, ri * wiy + rj * wjy, ri * wiz + rj * wjz,
+                        nx, ny, nz, alpha,
+                    )
                 normal_force, fsx, fsy, fsz, slip, energy = contact_force(
                     HERTZ_MINDLIN, FRICTION, un, normal_coefficient[p], shear_coefficient[p], tan_friction[p],
                     rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,
@@ -173,15 +179,15 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 cz = nx * fy - ny * fx
                 arm_i = ri - 0.5 * un
                 arm_j = rj - 0.5 * un
-                extra_work = 0.0
+                work_each = 0.0
                 if FRICTION:
-                    extra_work = 0.5 * pair_shear_kinematics_work(
-                        velocity, spin, i, j, nx, ny, nz, alpha, un, rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt
+                    work_each = 0.5 * shear_kinematics_work(
+                        alpha, un, dvx, dvy, dvz, sx, sy, sz, nx, ny, nz,
+                        rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
                     )
-                add_to_both(
-                    out, i, j, fx, fy, fz, arm_i * cx, arm_i * cy, arm_i * cz, arm_j * cx, arm_j * cy, arm_j * cz,
-                    0.5 * slip, extra_work,
-                )
+                slip_each = 0.5 * slip
+                add_to_row(out, i, fx, fy, fz, arm_i * cx, arm_i * cy, arm_i * cz, slip_each, work_each)
+                add_to_row(out, j, -fx, -fy, -fz, arm_j * cx, arm_j * cy, arm_j * cz, slip_each, work_each)
             max_overlap = max(max_overlap, chunk_max)
         return max_overlap
 

@@ -12,8 +12,8 @@ import math
 import numba
 
 from vppsim.engine.numba.compile import compile_variant
-from vppsim.engine.numba.kernels.contacts import add_to_both
-from vppsim.engine.numba.laws import pair_shear_kinematics_work, rotate_shear, tangential_velocity
+from vppsim.engine.numba.kernels.contacts import add_to_row
+from vppsim.engine.numba.laws import rotate_shear, shear_kinematics_work, tangential_velocity
 
 
 @functools.lru_cache(maxsize=None)
@@ -74,10 +74,25 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                     ox = nx
                     oy = ny
                     oz = nz
-                twist = 0.5 * dt * (ox * (spin[a, 0] + spin[b, 0]) + oy * (spin[a, 1] + spin[b, 1]) + oz * (spin[a, 2] + spin[b, 2]))
+                # each particle's velocity and spin loaded once, for the frame, the spring, the work and bending
+                dvx = velocity[b, 0] - velocity[a, 0]
+                dvy = velocity[b, 1] - velocity[a, 1]
+                dvz = velocity[b, 2] - velocity[a, 2]
+                wax = spin[a, 0]
+                way = spin[a, 1]
+                waz = spin[a, 2]
+                wbx = spin[b, 0]
+                wby = spin[b, 1]
+                wbz = spin[b, 2]
+                sx = wax + wbx
+                sy = way + wby
+                sz = waz + wbz
+                twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
                 fsx, fsy, fsz = rotate_shear(shear[q, 0], shear[q, 1], shear[q, 2], ox, oy, oz, nx, ny, nz, twist)
                 # Yade's avoidGranularRatcheting, as for contacts: translation scaled by (R1+R2)/(R1+R2-u_n) = (R1+R2)/d
-                tx, ty, tz = tangential_velocity(velocity, spin, a, b, ra, rb, nx, ny, nz, alpha)
+                tx, ty, tz = tangential_velocity(
+                    dvx, dvy, dvz, ra * wax + rb * wbx, ra * way + rb * wby, ra * waz + rb * wbz, nx, ny, nz, alpha
+                )
                 rotated_x = fsx
                 rotated_y = fsy
                 rotated_z = fsz
@@ -86,8 +101,8 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                 fsz -= ks * tz * dt
                 # the contact point sits half the geometric overlap inside each radius (outside for a stretched link)
                 geometric_overlap = ra + rb - dist
-                extra_work = 0.5 * pair_shear_kinematics_work(
-                    velocity, spin, a, b, nx, ny, nz, alpha, geometric_overlap,
+                work_each = 0.5 * shear_kinematics_work(
+                    alpha, geometric_overlap, dvx, dvy, dvz, sx, sy, sz, nx, ny, nz,
                     rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
                 )
                 shear[q, 0] = fsx
@@ -114,9 +129,9 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                 if FOIL_BENDING:
                     # incremental bending moment from the tangential relative spin, carried with the frame
                     mx, my, mz = rotate_shear(moment[q, 0], moment[q, 1], moment[q, 2], ox, oy, oz, nx, ny, nz, twist)
-                    wx = spin[b, 0] - spin[a, 0]
-                    wy = spin[b, 1] - spin[a, 1]
-                    wz = spin[b, 2] - spin[a, 2]
+                    wx = wbx - wax
+                    wy = wby - way
+                    wz = wbz - waz
                     wn = wx * nx + wy * ny + wz * nz
                     mx -= kr * (wx - wn * nx) * dt
                     my -= kr * (wy - wn * ny) * dt
@@ -124,10 +139,8 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                     moment[q, 0] = mx
                     moment[q, 1] = my
                     moment[q, 2] = mz
-                add_to_both(
-                    out, a, b, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz,
-                    arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, 0.0, extra_work,
-                )
+                add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz, 0.0, work_each)
+                add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, 0.0, work_each)
                 if store_outputs:
                     energy = 0.5 * kn * un * un + half_compliance * (fsx * fsx + fsy * fsy + fsz * fsz)
                     if FOIL_BENDING:
