@@ -1,6 +1,6 @@
 """Engine throughput of two source trees, side by side, window by window.
 
-    python benchmarks/compare_trees.py OLD_TREE NEW_TREE [--rounds 12] [--steps 1000]
+    python benchmarks/compare_trees.py OLD_TREE NEW_TREE [--rounds 12] [--steps 1000] [--entries table1-drive:2,...]
 
 Each tree runs in a long-lived process of its own (``PYTHONPATH`` = the tree) that builds the bench entries
 once — the column and the Table-1 drive, on 1 and 2 threads (vppsim/bench.py) — and then times one window of
@@ -30,7 +30,7 @@ from pathlib import Path
 ENTRIES: tuple[tuple[str, int], ...] = (("column", 1), ("column", 2), ("table1-drive", 1), ("table1-drive", 2))
 
 
-def serve(steps: int) -> None:
+def serve(steps: int, entries: tuple[tuple[str, int], ...]) -> None:
     """The per-tree process: build every entry, say ``ready N...`` (particle counts), then answer each line
     ``k`` on stdin with the wall time [s] of one window of entry k."""
     from vppsim import bench
@@ -38,10 +38,11 @@ def serve(steps: int) -> None:
     tree = Path(os.environ["PYTHONPATH"])
     if not Path(bench.__file__).resolve().is_relative_to(tree):
         raise RuntimeError(f"imported {bench.__file__}, not the tree {tree}")
-    settled = bench.settled_column()
-    scene = dataclasses.replace(settled.scene, positions=settled.bodies.position.copy())
+    if any(name == "column" for name, _ in entries):
+        settled = bench.settled_column()
+        scene = dataclasses.replace(settled.scene, positions=settled.bodies.position.copy())
     simulations = []
-    for name, threads in ENTRIES:
+    for name, threads in entries:
         if name == "column":
             sim = bench._simulation(scene, threads, parallel=threads > 1)
             sim.pairs = settled.pairs  # the first rebuild carries the settled shear history over
@@ -57,12 +58,17 @@ def serve(steps: int) -> None:
         print(time.perf_counter() - start, flush=True)
 
 
-def compare(old_tree: Path, new_tree: Path, rounds: int, steps: int) -> list[dict]:
+def compare(
+    old_tree: Path, new_tree: Path, rounds: int, steps: int, entries: tuple[tuple[str, int], ...] = ENTRIES
+) -> list[dict]:
     """Run both servers and alternate their windows; per entry, the best rates and the paired ratios."""
     servers = {}
     for label, tree in (("old", old_tree), ("new", new_tree)):
         servers[label] = subprocess.Popen(
-            [sys.executable, str(Path(__file__).resolve()), "--serve", "--steps", str(steps)],
+            [
+                sys.executable, str(Path(__file__).resolve()), "--serve", "--steps", str(steps),
+                "--entries", ",".join(f"{name}:{threads}" for name, threads in entries),
+            ],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd="/",
             env=dict(os.environ, PYTHONPATH=str(tree.resolve())),
         )
@@ -72,10 +78,10 @@ def compare(old_tree: Path, new_tree: Path, rounds: int, steps: int) -> list[dic
         if not words or words[0] != "ready":
             raise RuntimeError(f"the {label} tree's bench process did not start (see its error above)")
         particles[label] = [int(word) for word in words[1:]]
-    walls = {(label, k): [] for label in servers for k in range(len(ENTRIES))}
+    walls = {(label, k): [] for label in servers for k in range(len(entries))}
     for round_index in range(rounds):
         order = ("old", "new") if round_index % 2 == 0 else ("new", "old")
-        for k in range(len(ENTRIES)):
+        for k in range(len(entries)):
             for label in order:
                 servers[label].stdin.write(f"{k}\n")
                 servers[label].stdin.flush()
@@ -84,7 +90,7 @@ def compare(old_tree: Path, new_tree: Path, rounds: int, steps: int) -> list[dic
         server.stdin.close()
         server.wait()
     rows = []
-    for k, (scene, threads) in enumerate(ENTRIES):
+    for k, (scene, threads) in enumerate(entries):
         old, new = walls[("old", k)], walls[("new", k)]
         ratios = [o / n for o, n in zip(old, new)]  # rate new / rate old, window by window
         quartiles = statistics.quantiles(ratios, n=4)
@@ -96,20 +102,35 @@ def compare(old_tree: Path, new_tree: Path, rounds: int, steps: int) -> list[dic
     return rows
 
 
+def _entries(text: str) -> tuple[tuple[str, int], ...]:
+    """``column:1,table1-drive:2`` -> (("column", 1), ("table1-drive", 2))."""
+    entries = []
+    for item in text.split(","):
+        name, _, threads = item.partition(":")
+        if (name, int(threads or 0)) not in ENTRIES:
+            raise argparse.ArgumentTypeError(f"{item!r}: choose from {', '.join(f'{n}:{t}' for n, t in ENTRIES)}")
+        entries.append((name, int(threads)))
+    return tuple(entries)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("old_tree", type=Path, nargs="?")
     parser.add_argument("new_tree", type=Path, nargs="?")
     parser.add_argument("--rounds", type=int, default=12, help="windows per entry and tree")
     parser.add_argument("--steps", type=int, default=1000, help="steps per window")
+    parser.add_argument(
+        "--entries", type=_entries, default=ENTRIES,
+        help="scene:threads, comma-separated (default: column and table1-drive on 1 and 2 threads)",
+    )
     parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     arguments = parser.parse_args()
     if arguments.serve:
-        serve(arguments.steps)
+        serve(arguments.steps, arguments.entries)
         return
     if arguments.old_tree is None or arguments.new_tree is None:
         parser.error("give the old and the new tree")
-    for row in compare(arguments.old_tree, arguments.new_tree, arguments.rounds, arguments.steps):
+    for row in compare(arguments.old_tree, arguments.new_tree, arguments.rounds, arguments.steps, arguments.entries):
         print(
             f"{row['scene']:<13} {row['threads']} thread(s): old {row['old_rate']:.3g}, new {row['new_rate']:.3g} "
             f"particle-steps/s (best windows); new/old median {row['median_ratio']:.2f} "

@@ -48,21 +48,38 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
         kr = params.link_bending_stiffness
         n_links = first.shape[0]
         n_chunks = sums.shape[0]
+        geometry = links.geometry
         for chunk in numba.prange(n_chunks):
             out = sums[chunk]
-            for q in range(chunk * n_links // n_chunks, (chunk + 1) * n_links // n_chunks):
+            lo = chunk * n_links // n_chunks
+            hi = (chunk + 1) * n_links // n_chunks
+            # Two passes: the square root and the division of every link first, then the forces. In one pass each
+            # link's long chain of dependent operations starts with them, and the core cannot overlap one link with
+            # the next; split, the forces pass starts from loaded numbers (measured on the Table 1 drive's 12 139
+            # links, one thread, same process: 62 -> 46 ns a link, best of 25 interleaved windows).
+            for q in range(lo, hi):
                 a = first[q]
                 b = second[q]
                 dx = position[b, 0] - position[a, 0]
                 dy = position[b, 1] - position[a, 1]
                 dz = position[b, 2] - position[a, 2]
                 dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                inv_dist = 1.0 / dist
+                geometry[q, 0] = dx * inv_dist
+                geometry[q, 1] = dy * inv_dist
+                geometry[q, 2] = dz * inv_dist
+                geometry[q, 3] = dist
+                geometry[q, 4] = inv_dist
+            for q in range(lo, hi):
+                a = first[q]
+                b = second[q]
+                nx = geometry[q, 0]
+                ny = geometry[q, 1]
+                nz = geometry[q, 2]
+                dist = geometry[q, 3]
+                inv_dist = geometry[q, 4]
                 ra = radius[a]
                 rb = radius[b]
-                inv_dist = 1.0 / dist
-                nx = dx * inv_dist
-                ny = dy * inv_dist
-                nz = dz * inv_dist
                 alpha = (ra + rb) * inv_dist
                 un = rest[q] - dist
                 kn = kn_compression if un > 0.0 else kn_tension
