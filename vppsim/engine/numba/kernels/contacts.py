@@ -95,8 +95,9 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
             out = sums[chunk]
             chunk_max = 0.0
             for p in range(chunk * n_pairs // n_chunks, (chunk + 1) * n_pairs // n_chunks):
-                i = owner[p]
-                j = other[p]
+                # unsigned body indices: no fix-up for negative indices at every access (see the link kernel)
+                i = np.uint64(owner[p])
+                j = np.uint64(other[p])
                 dx = position[j, 0] - position[i, 0]
                 dy = position[j, 1] - position[i, 1]
                 dz = position[j, 2] - position[i, 2]

@@ -10,6 +10,7 @@ import functools
 import math
 
 import numba
+import numpy as np
 
 from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.kernels.contacts import add_to_row
@@ -58,8 +59,10 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
             # the next; split, the forces pass starts from loaded numbers (measured on the Table 1 drive's 12 139
             # links, one thread, same process: 62 -> 46 ns a link, best of 25 interleaved windows).
             for q in range(lo, hi):
-                a = first[q]
-                b = second[q]
+                # unsigned body indices: Numba then indexes without its fix-up for negative indices (a shift, a mask
+                # and an add per access; measured with the split below: 51 -> 47 ns a link, best of 41 windows)
+                a = np.uint64(first[q])
+                b = np.uint64(second[q])
                 dx = position[b, 0] - position[a, 0]
                 dy = position[b, 1] - position[a, 1]
                 dz = position[b, 2] - position[a, 2]
@@ -71,8 +74,8 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                 geometry[q, 3] = dist
                 geometry[q, 4] = inv_dist
             for q in range(lo, hi):
-                a = first[q]
-                b = second[q]
+                a = np.uint64(first[q])
+                b = np.uint64(second[q])
                 nx = geometry[q, 0]
                 ny = geometry[q, 1]
                 nz = geometry[q, 2]
