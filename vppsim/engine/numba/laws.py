@@ -140,3 +140,22 @@ def tangential_velocity(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, alpha):
     vz = alpha * dvz - (wx * ny - wy * nx)
     vn = vx * nx + vy * ny + vz * nz
     return vx - vn * nx, vy - vn * ny, vz - vn * nz
+
+
+@numba.njit(inline="always", cache=True)
+def relative_motion(velocity, spin, a, b, radius_a, radius_b):
+    """Each body's velocity and spin loaded once, for the frame rotation, the spring, the shear-kinematics work
+    and a link's bending: returns v_b − v_a, ω_a + ω_b, R_a ω_a + R_b ω_b and ω_b − ω_a (x, y, z each; what a
+    kernel does not use is compiled out)."""
+    wax = spin[a, 0]
+    way = spin[a, 1]
+    waz = spin[a, 2]
+    wbx = spin[b, 0]
+    wby = spin[b, 1]
+    wbz = spin[b, 2]
+    return (
+        velocity[b, 0] - velocity[a, 0], velocity[b, 1] - velocity[a, 1], velocity[b, 2] - velocity[a, 2],
+        wax + wbx, way + wby, waz + wbz,
+        radius_a * wax + radius_b * wbx, radius_a * way + radius_b * wby, radius_a * waz + radius_b * wbz,
+        wbx - wax, wby - way, wbz - waz,
+    )

@@ -12,6 +12,7 @@ from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.laws import (
     contact_coefficients,
     contact_force,
+    relative_motion,
     rotate_shear,
     shear_kinematics_work,
     tangential_velocity,
@@ -67,7 +68,8 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
 
     The pairs are cut into ``sums.shape[0]`` fixed chunks of consecutive pairs, one per thread. A chunk adds
     each touching pair's force, torque, slip and shear-kinematics work to both bodies' rows in its own layer
-    ``sums[chunk]`` (Newton's third law: one evaluation per pair, no gather); the body kernel adds the layers in chunk order. Writes never race and every sum has a fixed order, so a thread count gives one result.
+    ``sums[chunk]`` (Newton's third law: one evaluation per pair, no gather); the body kernel adds the layers
+    in chunk order. Writes never race and every sum has a fixed order, so a thread count gives one result.
     Per pair only the history (shear force, normal) and u_n are written, and the stored energy when
     ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
     """
@@ -132,19 +134,7 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                 alpha = touch * inv_dist
                 dvx = dvy = dvz = sx = sy = sz = 0.0
                 if FRICTION:
-                    # each body's velocity and spin loaded once, for the frame, the spring and the work
-                    dvx = velocity[j, 0] - velocity[i, 0]
-                    dvy = velocity[j, 1] - velocity[i, 1]
-                    dvz = velocity[j, 2] - velocity[i, 2]
-                    wix = spin[i, 0]
-                    wiy = spin[i, 1]
-                    wiz = spin[i, 2]
-                    wjx = spin[j, 0]
-                    wjy = spin[j, 1]
-                    wjz = spin[j, 2]
-                    sx = wix + wjx
-                    sy = wiy + wjy
-                    sz = wiz + wjz
+                    dvx, dvy, dvz, sx, sy, sz, wx, wy, wz, _, _, _ = relative_motion(velocity, spin, i, j, ri, rj)
                     # ScGeom::precompute: rotate the history with the frame (Yade)
                     ox = last_normal[p, 0]
                     oy = last_normal[p, 1]
@@ -155,10 +145,7 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
                     )
                     # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
                     # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
-                    tx, ty, tz = tangential_velocity(
-                        dvx, dvy, dvz, ri * wix + rj * wjx, ri * wiy + rj * wjy, ri * wiz + rj * wjz,
-                        nx, ny, nz, alpha,
-                    )
+                    tx, ty, tz = tangential_velocity(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, alpha)
                 normal_force, fsx, fsy, fsz, slip, energy = contact_force(
                     HERTZ_MINDLIN, FRICTION, un, normal_coefficient[p], shear_coefficient[p], tan_friction[p],
                     rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,

@@ -14,7 +14,7 @@ import numpy as np
 
 from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.kernels.contacts import add_to_row
-from vppsim.engine.numba.laws import rotate_shear, shear_kinematics_work, tangential_velocity
+from vppsim.engine.numba.laws import relative_motion, rotate_shear, shear_kinematics_work, tangential_velocity
 
 
 @functools.lru_cache(maxsize=None)
@@ -94,25 +94,11 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                     ox = nx
                     oy = ny
                     oz = nz
-                # each particle's velocity and spin loaded once, for the frame, the spring, the work and bending
-                dvx = velocity[b, 0] - velocity[a, 0]
-                dvy = velocity[b, 1] - velocity[a, 1]
-                dvz = velocity[b, 2] - velocity[a, 2]
-                wax = spin[a, 0]
-                way = spin[a, 1]
-                waz = spin[a, 2]
-                wbx = spin[b, 0]
-                wby = spin[b, 1]
-                wbz = spin[b, 2]
-                sx = wax + wbx
-                sy = way + wby
-                sz = waz + wbz
+                dvx, dvy, dvz, sx, sy, sz, wx, wy, wz, dwx, dwy, dwz = relative_motion(velocity, spin, a, b, ra, rb)
                 twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
                 fsx, fsy, fsz = rotate_shear(shear[q, 0], shear[q, 1], shear[q, 2], ox, oy, oz, nx, ny, nz, twist)
                 # Yade's avoidGranularRatcheting, as for contacts: translation scaled by (R1+R2)/(R1+R2-u_n) = (R1+R2)/d
-                tx, ty, tz = tangential_velocity(
-                    dvx, dvy, dvz, ra * wax + rb * wbx, ra * way + rb * wby, ra * waz + rb * wbz, nx, ny, nz, alpha
-                )
+                tx, ty, tz = tangential_velocity(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, alpha)
                 rotated_x = fsx
                 rotated_y = fsy
                 rotated_z = fsz
@@ -149,13 +135,10 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                 if FOIL_BENDING:
                     # incremental bending moment from the tangential relative spin, carried with the frame
                     mx, my, mz = rotate_shear(moment[q, 0], moment[q, 1], moment[q, 2], ox, oy, oz, nx, ny, nz, twist)
-                    wx = wbx - wax
-                    wy = wby - way
-                    wz = wbz - waz
-                    wn = wx * nx + wy * ny + wz * nz
-                    mx -= kr * (wx - wn * nx) * dt
-                    my -= kr * (wy - wn * ny) * dt
-                    mz -= kr * (wz - wn * nz) * dt
+                    wn = dwx * nx + dwy * ny + dwz * nz
+                    mx -= kr * (dwx - wn * nx) * dt
+                    my -= kr * (dwy - wn * ny) * dt
+                    mz -= kr * (dwz - wn * nz) * dt
                     moment[q, 0] = mx
                     moment[q, 1] = my
                     moment[q, 2] = mz
