@@ -98,7 +98,7 @@ class Simulation:
 
     def set_effects(self, effects: EffectSet) -> None:
         """Switch the compiled step (e.g. gravity only while filling); the state carries over unchanged (another
-        contact law rebuilds the neighbour list, which holds the law's per-pair constants)."""
+        contact law rebuilds the neighbour and particle-wall lists, which hold the law's constants)."""
         if effects.hertz_mindlin != self.effects.hertz_mindlin:
             self._needs_rebuild = True
         self.effects = effects
@@ -196,8 +196,17 @@ class Simulation:
                 b, self.materials, self.links.partners, self.params.skin, self.effects.hertz_mindlin, self.pairs
             )
         w = self.walls
-        start, wall = wall_candidates(b.position, b.radius, w.point, w.normal, w.cylinder, self.params.skin)
-        self.walls = w._replace(candidate_start=start, candidate_wall=wall, reference_point=w.point.copy())
+        m = self.materials
+        particle, start, wall, normal_coefficient, shear_coefficient, tan_friction = wall_candidates(
+            b.position, b.radius, b.kind, b.material, m.young_modulus, m.poisson_ratio, m.tan_friction, w.point,
+            w.normal, w.young_modulus, w.poisson_ratio, w.tan_friction, w.cylinder, self.params.skin,
+            self.effects.hertz_mindlin,
+        )
+        self.walls = w._replace(
+            candidate_particle=particle, candidate_start=start, candidate_wall=wall,
+            candidate_normal_coefficient=normal_coefficient, candidate_shear_coefficient=shear_coefficient,
+            candidate_tan_friction=tan_friction, reference_point=w.point.copy(),
+        )
         b.reference_position[:] = b.position
         self.neighbour_builds += 1
         self._needs_rebuild = False
@@ -225,8 +234,7 @@ class Simulation:
             controls = engine_state.Controls(self.time, **vars(c))
             first_step = self._initial_elastic_pending
             steps, status, max_overlap = advance(
-                self.bodies, self.materials, self.pairs, self._interaction_sums(), self.links, self.centres, self.walls,
-                self.params,
+                self.bodies, self.pairs, self._interaction_sums(), self.links, self.centres, self.walls, self.params,
                 controls, 1 if first_step else n_steps - done, self.max_overlap_ratio,
             )
             if first_step:

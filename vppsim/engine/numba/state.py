@@ -107,8 +107,14 @@ class Walls(NamedTuple):
     penetration: np.ndarray  # (N, W+1) output (<= 0 when not touching)
     elastic_energy: np.ndarray  # (N, W+1) output
     cylinder: np.ndarray  # (5,) radius, E, poisson, tan friction, granules-only flag (1 = fill tube)
-    candidate_start: np.ndarray  # (N+1,) int64 CSR: walls each particle may touch (set at a list build)
-    candidate_wall: np.ndarray  # (K,) int32 wall index (W = the cylinder), grouped by particle
+    # the particle-wall list, set at a list build (kernels/walls.py): the M particles that may touch a wall, and the
+    # K candidate walls of each with the contact law's constants
+    candidate_particle: np.ndarray  # (M,) int32 particle index
+    candidate_start: np.ndarray  # (M+1,) int64 CSR: particle m's candidates are candidate_start[m]:candidate_start[m+1]
+    candidate_wall: np.ndarray  # (K,) int32 wall index (W = the cylinder)
+    candidate_normal_coefficient: np.ndarray  # (K,) the law's k_n [N/m] (linear) or K_no [N/m^1.5] (Hertz)
+    candidate_shear_coefficient: np.ndarray  # (K,) k_s [N/m] (linear) or K_so [N/m^1.5] (Hertz)
+    candidate_tan_friction: np.ndarray  # (K,) tan φ, the smaller of the particle's and the wall's
     reference_point: np.ndarray  # (W, 3) m, the plane points at the last list build
 
 
@@ -250,8 +256,12 @@ def make_walls(scene: Scene) -> Walls:
         penetration=np.zeros((n, w + 1)),
         elastic_energy=np.zeros((n, w + 1)),
         cylinder=cylinder,
-        candidate_start=np.zeros(n + 1, dtype=np.int64),
+        candidate_particle=np.zeros(0, dtype=np.int32),
+        candidate_start=np.zeros(1, dtype=np.int64),
         candidate_wall=np.zeros(0, dtype=np.int32),
+        candidate_normal_coefficient=np.zeros(0),
+        candidate_shear_coefficient=np.zeros(0),
+        candidate_tan_friction=np.zeros(0),
         reference_point=np.array([p.point for p in planes], dtype=np.float64).reshape(w, 3),
     )
 

@@ -1,8 +1,8 @@
 """The compiled time loop, specialised per EffectSet (an absent effect is compiled out, so it costs nothing).
 
-``build_advance(effects)`` returns ``advance(bodies, materials, pairs, sums, links, centres, walls, params,
-controls, max_steps, max_overlap_ratio) -> (steps_done, status, max_overlap)``; ``sums`` (chunks, N, 8) are the
-pair and link kernels' per-chunk interaction sums (zero between calls). It runs many steps per call
+``build_advance(effects)`` returns ``advance(bodies, pairs, sums, links, centres, walls, params, controls,
+max_steps, max_overlap_ratio) -> (steps_done, status, max_overlap)``; ``sums`` (chunks, N, 8) are the pair, link
+and wall kernels' per-chunk interaction sums (zero between calls). It runs many steps per call
 and returns early when the neighbour list must be rebuilt or the overlap guard trips. Flags are closure
 constants (Numba prunes their dead branches); all values are arguments, so a sweep compiles once.
 """
@@ -22,6 +22,7 @@ from vppsim.engine.numba.kernels.bodies import make_body_kernel
 from vppsim.engine.numba.kernels.contacts import make_pair_kernel
 from vppsim.engine.numba.kernels.links import make_link_kernel
 from vppsim.engine.numba.kernels.pressure import make_pressure_kernel
+from vppsim.engine.numba.kernels.walls import make_wall_kernel, pass_membrane
 from vppsim.scene.scene import EffectSet
 
 #: ``advance`` status codes
@@ -47,20 +48,25 @@ def build_advance(effects: EffectSet, parallel: bool = True):
     GRANULAR_CONTACT = effects.granular_contact
     FOIL_LINKS = effects.foil_links
     PRESSURE = effects.pressure
+    WALLS = effects.plane_walls or effects.cylinder_wall or effects.fill_tube
+    FILL_MEMBRANE = effects.fill_membrane
     DRIVE = effects.drive
     flags = dataclasses.asdict(effects)
     kernels = {
         "pair_forces": make_pair_kernel(**_subset(flags, make_pair_kernel), parallel=parallel),
         "link_forces": make_link_kernel(**_subset(flags, make_link_kernel), parallel=parallel),
         "pressure_forces": make_pressure_kernel(parallel),
+        "wall_forces": make_wall_kernel(**_subset(flags, make_wall_kernel), parallel=parallel),
+        "pass_membrane": pass_membrane,
         "advance_bodies": make_body_kernel(**_subset(flags, make_body_kernel), parallel=parallel),
         "ramp_pressure": numba.njit(cache=True)(driver.ramp_pressure),
         "drive_position": numba.njit(cache=True)(driver.drive_position),
     }
 
-    # pair_forces, link_forces, pressure_forces, advance_bodies, ramp_pressure and drive_position below are the ``kernels``, given to the loop
-    # as its globals once it is defined (see the end of this function)
-    def advance(bodies, materials, pairs, sums, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
+    # pair_forces, link_forces, pressure_forces, wall_forces, pass_membrane, advance_bodies, ramp_pressure and
+    # drive_position below are the ``kernels``, given to the loop as its globals once it is defined (see the end of
+    # this function)
+    def advance(bodies, pairs, sums, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
         dt = params.time_step
         half_skin = 0.5 * params.skin
         half_skin_sq = half_skin * half_skin
@@ -87,11 +93,11 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                 drive_velocity = (
                     drive_position(phase + dt, amplitude, omega, ramp) - drive_position(phase, amplitude, omega, ramp)
                 ) / dt
-            shift_sq, wall_overlap = advance_bodies(
-                bodies, materials, sums, centres, walls, params,
-                controls.gravity_z, drive_velocity, controls.membrane_height, last_step,
-            )
-            max_overlap = max(max_overlap, wall_overlap)
+            if WALLS:
+                if FILL_MEMBRANE:
+                    pass_membrane(bodies.kind, bodies.entered, bodies.position, bodies.radius, controls.membrane_height)
+                max_overlap = max(max_overlap, wall_forces(bodies, walls, sums, params, drive_velocity, last_step))
+            shift_sq = advance_bodies(bodies, sums, centres, params, controls.gravity_z, drive_velocity, last_step)
             plate_moved_far = False
             if DRIVE:
                 plate_points = walls.point
