@@ -150,3 +150,21 @@ def test_neighbour_list_is_a_sorted_half_list(scenes):
     assert np.all(distance < 2 * scenes.RADIUS + sim.params.skin)
     within = np.linalg.norm(reference[:, None] - reference[None, :], axis=-1) < 2 * scenes.RADIUS + sim.params.skin
     assert pairs.other.shape[0] == int(np.count_nonzero(np.triu(within, k=1)))
+
+
+@pytest.mark.parametrize("n_chunks", [1, 2, 3, 8])
+def test_pair_chunks_cover_the_list_in_runs_of_equal_cost(n_chunks):
+    """The pair kernel's chunks (balanced at each build) are consecutive runs that cover every pair once, and each
+    costs the n-th part of the list to within one pair (a touching pair costs 1, another NON_TOUCHING_COST)."""
+    from vppsim.engine.numba.kernels.contacts import NON_TOUCHING_COST, balanced_chunks
+
+    rng = np.random.default_rng(7)
+    # a list whose first third touches densely, as a packing under gravity does at its bottom
+    penetration = np.where(rng.random(3000) < np.linspace(0.9, 0.2, 3000), 1e-6, -1.0)
+    bounds = balanced_chunks(penetration, n_chunks)
+    assert bounds.shape == (n_chunks + 1,) and bounds[0] == 0 and bounds[-1] == penetration.shape[0]
+    assert np.all(np.diff(bounds) >= 0)
+    cost = np.where(penetration > 0.0, 1.0, NON_TOUCHING_COST)
+    chunk_costs = np.array([cost[lo:hi].sum() for lo, hi in zip(bounds[:-1], bounds[1:])])
+    assert np.all(np.abs(chunk_costs - cost.sum() / n_chunks) <= 1.0)
+    assert np.array_equal(balanced_chunks(np.zeros(0), n_chunks), np.zeros(n_chunks + 1, dtype=np.int64))

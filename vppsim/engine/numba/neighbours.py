@@ -180,6 +180,7 @@ def empty_pairs(n_particles: int) -> Pairs:
         normal=zero3.copy(),
         penetration=np.zeros(0),
         elastic_energy=np.zeros(0),
+        chunk_start=np.zeros(2, dtype=np.int64),
     )
 
 
@@ -201,6 +202,7 @@ def history_pairs(n_particles: int, owner, other, shear_force, normal, penetrati
         normal=np.array(normal, dtype=float).reshape(n_pairs, 3),
         penetration=np.array(penetration, dtype=float),
         elastic_energy=np.zeros(n_pairs),
+        chunk_start=np.array([0, n_pairs], dtype=np.int64),
     )
 
 
@@ -242,4 +244,5 @@ def build_pairs(bodies, materials, partners, skin: float, hertz: bool, previous:
         normal=normal,
         penetration=penetration,
         elastic_energy=np.zeros(n_pairs),
+        chunk_start=np.array([0, n_pairs], dtype=np.int64),
     )

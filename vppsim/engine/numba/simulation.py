@@ -18,7 +18,7 @@ import numpy as np
 
 from vppsim.engine.driver import LEDGER_NAMES, Loads, ramp_pressure
 from vppsim.engine.numba import state as engine_state
-from vppsim.engine.numba.kernels.contacts import SUM_SLOTS
+from vppsim.engine.numba.kernels.contacts import SUM_SLOTS, balanced_chunks
 from vppsim.engine.numba.kernels.walls import wall_candidates
 from vppsim.engine.numba.neighbours import build_pairs, empty_pairs
 from vppsim.engine.numba.step import FINISHED, OVERLAP_GUARD, REBUILD_NEIGHBOURS, build_advance
@@ -211,14 +211,27 @@ class Simulation:
         self.neighbour_builds += 1
         self._needs_rebuild = False
 
+    def _chunk_count(self) -> int:
+        """Chunks the interaction kernels cut their work into: one per thread when they run in parallel."""
+        return self.threads if self.parallel else 1
+
     def _interaction_sums(self) -> np.ndarray:
-        """The pair and link kernels' per-chunk sums, (chunks, N, 8): one chunk per thread when the kernels run in
-        parallel.
+        """The pair, link and wall kernels' per-chunk sums, (chunks, N, 8).
         They are zero between steps (the body kernel clears what it adds), so a new shape starts from zeros."""
-        shape = (self.threads if self.parallel else 1, self.bodies.radius.shape[0], SUM_SLOTS)
+        shape = (self._chunk_count(), self.bodies.radius.shape[0], SUM_SLOTS)
         if self.interaction_sums.shape != shape:
             self.interaction_sums = np.zeros(shape)
         return self.interaction_sums
+
+    def _chunked_pairs(self) -> engine_state.Pairs:
+        """The pair list with chunk bounds balanced by cost for this run's chunk count: computed once per list
+        (a list is built, or set from elsewhere, with one chunk), kept while the list holds."""
+        pairs = self.pairs
+        n_chunks = self._chunk_count()
+        bounds = pairs.chunk_start
+        if bounds.shape[0] != n_chunks + 1 or bounds[-1] != pairs.other.shape[0]:
+            self.pairs = pairs = pairs._replace(chunk_start=balanced_chunks(pairs.penetration, n_chunks))
+        return pairs
 
     def advance(self, n_steps: int) -> None:
         """Advance ``n_steps`` time steps under the current controls; raises SimulationUnstable on the guard."""
@@ -234,7 +247,7 @@ class Simulation:
             controls = engine_state.Controls(self.time, **vars(c))
             first_step = self._initial_elastic_pending
             steps, status, max_overlap = advance(
-                self.bodies, self.pairs, self._interaction_sums(), self.links, self.centres, self.walls, self.params,
+                self.bodies, self._chunked_pairs(), self._interaction_sums(), self.links, self.centres, self.walls, self.params,
                 controls, 1 if first_step else n_steps - done, self.max_overlap_ratio,
             )
             if first_step:

@@ -41,6 +41,37 @@ def pair_coefficients(hertz, owner, other, radius, material, young, ratio, tan_f
     return normal_coefficient, shear_coefficient, pair_tan
 
 
+#: Cost of a listed pair that does not touch, relative to one that does (a load and a distance test against the
+#: whole law). Measured on the settled column, one thread: its two halves by pair count, with 6 806 and 5 078
+#: touching pairs of 14 234 each, took 458 and 341 us, so a non-touching pair costs next to nothing; 0.1 keeps
+#: chunks of many empty pairs from being too long.
+NON_TOUCHING_COST = 0.1
+
+
+@numba.njit(cache=True)
+def balanced_chunks(penetration, n_chunks):
+    """Bounds (n_chunks+1,) of ``n_chunks`` runs of consecutive pairs of about equal cost, the touching pairs
+    (``penetration`` > 0, as carried into a new list) counted 1 and the others :data:`NON_TOUCHING_COST`. Cut by
+    pair count, the chunks of a packing under gravity differ by a third in their touching pairs (the column)."""
+    n_pairs = penetration.shape[0]
+    total = 0.0
+    for p in range(n_pairs):
+        total += 1.0 if penetration[p] > 0.0 else NON_TOUCHING_COST
+    bounds = np.empty(n_chunks + 1, dtype=np.int64)
+    bounds[0] = 0
+    chunk = 1
+    cost = 0.0
+    for p in range(n_pairs):
+        while chunk < n_chunks and cost >= total * chunk / n_chunks:
+            bounds[chunk] = p
+            chunk += 1
+        cost += 1.0 if penetration[p] > 0.0 else NON_TOUCHING_COST
+    while chunk <= n_chunks:
+        bounds[chunk] = n_pairs
+        chunk += 1
+    return bounds
+
+
 #: Slots of a body's row in the interaction sums (Simulation.interaction_sums): force, torque, friction dissipation
 #: and shear-kinematics work of the step's contacts, each body's share.
 FORCE_X, FORCE_Y, FORCE_Z, TORQUE_X, TORQUE_Y, TORQUE_Z, SLIP, KINEMATICS = range(8)
@@ -66,7 +97,8 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
     """Return ``pair_forces(bodies, pairs, sums, dt, store_energy) -> max overlap ratio`` for the given effects
     (EffectSet fields).
 
-    The pairs are cut into ``sums.shape[0]`` fixed chunks of consecutive pairs, one per thread. A chunk adds
+    The pairs are cut into ``sums.shape[0]`` chunks of consecutive pairs, one per thread, at ``pairs.chunk_start``
+    (:func:`balanced_chunks`, fixed between list builds). A chunk adds
     each touching pair's force, torque, slip and shear-kinematics work to both bodies' rows in its own layer
     ``sums[chunk]`` (Newton's third law: one evaluation per pair, no gather); the body kernel adds the layers
     in chunk order. Writes never race and every sum has a fixed order, so a thread count gives one result.
@@ -90,13 +122,13 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
         last_normal = pairs.normal
         penetration = pairs.penetration
         elastic = pairs.elastic_energy
-        n_pairs = owner.shape[0]
+        chunk_start = pairs.chunk_start
         n_chunks = sums.shape[0]
         max_overlap = 0.0
         for chunk in numba.prange(n_chunks):
             out = sums[chunk]
             chunk_max = 0.0
-            for p in range(chunk * n_pairs // n_chunks, (chunk + 1) * n_pairs // n_chunks):
+            for p in range(chunk_start[chunk], chunk_start[chunk + 1]):
                 # unsigned body indices: no fix-up for negative indices at every access (see the link kernel)
                 i = np.uint64(owner[p])
                 j = np.uint64(other[p])
