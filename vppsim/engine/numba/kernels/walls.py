@@ -93,6 +93,16 @@ def wall_candidates(
     return particle[:m].copy(), start[: m + 1].copy(), wall[:count].copy(), normal_coefficient, shear_coefficient, pair_tan
 
 
+@numba.njit(inline="always", cache=True)
+def _clear_contact(force, shear, elastic, a, w):
+    """Zero the force, shear history and stored energy of particle a's contact with wall w (it opened, or its
+    wall is switched off)."""
+    for d in range(3):
+        force[a, w, d] = 0.0
+        shear[a, w, d] = 0.0
+    elastic[a, w] = 0.0
+
+
 @functools.lru_cache(maxsize=None)
 def make_wall_kernel(
     plane_walls: bool,
@@ -164,16 +174,9 @@ def make_wall_kernel(
                         if not PLANE_WALLS:
                             continue
                         if wall_active[w] == 0 or (wall_is_membrane[w] != 0 and entered[a] == 0):
-                            if wall_penetration[a, w] <= 0.0:
-                                continue  # slots already zero
-                            wall_force[a, w, 0] = 0.0
-                            wall_force[a, w, 1] = 0.0
-                            wall_force[a, w, 2] = 0.0
-                            wall_shear[a, w, 0] = 0.0
-                            wall_shear[a, w, 1] = 0.0
-                            wall_shear[a, w, 2] = 0.0
-                            wall_penetration[a, w] = -1.0
-                            wall_elastic[a, w] = 0.0
+                            if wall_penetration[a, w] > 0.0:  # else the slots are already zero
+                                _clear_contact(wall_force, wall_shear, wall_elastic, a, w)
+                                wall_penetration[a, w] = -1.0
                             continue
                         gap = (
                             (position[a, 0] - wall_point[w, 0]) * wall_normal[w, 0]
@@ -199,17 +202,9 @@ def make_wall_kernel(
                         wall_vz = 0.0
                     un = ra - gap
                     if un <= 0.0:
-                        was_touching = wall_penetration[a, w] > 0.0
+                        if wall_penetration[a, w] > 0.0:  # else the slots are already zero
+                            _clear_contact(wall_force, wall_shear, wall_elastic, a, w)
                         wall_penetration[a, w] = un
-                        if not was_touching:
-                            continue  # slots already zero
-                        wall_force[a, w, 0] = 0.0
-                        wall_force[a, w, 1] = 0.0
-                        wall_force[a, w, 2] = 0.0
-                        wall_shear[a, w, 0] = 0.0
-                        wall_shear[a, w, 1] = 0.0
-                        wall_shear[a, w, 2] = 0.0
-                        wall_elastic[a, w] = 0.0
                         continue
                     chunk_max = max(chunk_max, un / ra)
                     rotated_x = 0.0
