@@ -10,15 +10,15 @@ spells of a noisy machine: on the 2-core AMD EPYC of sessions 5-6 one window var
 minute, and two runs of ``vppsim bench`` one after the other compare spells, not trees. Reported per entry: each
 tree's best rate and the median and quartiles of the paired ratios new/old (rate), which a slow spell cannot bias.
 
-A tree needs a vppsim/bench.py with ``settled_column``, ``_simulation`` and ``table1_drive`` (for a tree older
-than the table1-drive scene, copy this tree's bench.py and neighbours.history_pairs into it).
+A tree needs a vppsim/bench.py with ``settled_column``, ``column_simulation`` and ``table1_drive`` (for an older
+tree, copy this tree's bench.py into it, and for one older than the table1-drive scene its npz and
+neighbours.history_pairs too).
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
-import dataclasses
 import os
 import statistics
 import subprocess
@@ -40,14 +40,9 @@ def serve(steps: int, entries: tuple[tuple[str, int], ...]) -> None:
         raise RuntimeError(f"imported {bench.__file__}, not the tree {tree}")
     if any(name == "column" for name, _ in entries):
         settled = bench.settled_column()
-        scene = dataclasses.replace(settled.scene, positions=settled.bodies.position.copy())
     simulations = []
     for name, threads in entries:
-        if name == "column":
-            sim = bench._simulation(scene, threads, parallel=threads > 1)
-            sim.pairs = settled.pairs  # the first rebuild carries the settled shear history over
-        else:
-            sim = bench.table1_drive(threads)
+        sim = bench.column_simulation(settled, threads) if name == "column" else bench.table1_drive(threads)
         copy.deepcopy(sim).advance(50)  # compiled and warm before the first timed window
         simulations.append(sim)
     print("ready", *(sim.bodies.radius.shape[0] for sim in simulations), flush=True)

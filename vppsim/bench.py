@@ -96,16 +96,21 @@ def settled_column() -> Simulation:
     return sim
 
 
+def column_simulation(settled: Simulation, threads: int) -> Simulation:
+    """The settled column (:func:`settled_column`) as a bench entry on ``threads`` threads (parallel kernels from 2),
+    at the bench's numerics; its first list build carries the settled shear history over."""
+    scene = dataclasses.replace(settled.scene, positions=settled.bodies.position.copy())
+    sim = _simulation(scene, threads, parallel=threads > 1)
+    sim.pairs = settled.pairs
+    return sim
+
+
 def bench_column(threads_list: list[int], steps: int, effects: bool = True, repeats: int = REPEATS) -> list[BenchEntry]:
     """Rates of the settled column for each thread count, then (``effects``) the cost of each effect on one thread."""
     settled = settled_column()
-    scene = dataclasses.replace(settled.scene, positions=settled.bodies.position.copy())
     contacts = settled.contact_count()
-    simulations = []
-    for threads in threads_list:
-        sim = _simulation(scene, threads, parallel=threads > 1)
-        sim.pairs = settled.pairs  # the first rebuild carries the settled shear history over
-        simulations.append(sim)
+    simulations = [column_simulation(settled, threads) for threads in threads_list]
+    scene = simulations[0].scene
     walls = _best_times(simulations, steps, repeats)
     entries = [
         BenchEntry(

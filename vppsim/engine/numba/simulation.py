@@ -247,8 +247,8 @@ class Simulation:
             controls = engine_state.Controls(self.time, **vars(c))
             first_step = self._initial_elastic_pending
             steps, status, max_overlap = advance(
-                self.bodies, self._chunked_pairs(), self._interaction_sums(), self.links, self.centres, self.walls, self.params,
-                controls, 1 if first_step else n_steps - done, self.max_overlap_ratio,
+                self.bodies, self._chunked_pairs(), self._interaction_sums(), self.links, self.centres, self.walls,
+                self.params, controls, 1 if first_step else n_steps - done, self.max_overlap_ratio,
             )
             if first_step:
                 # the energy of the overlaps the scene starts with belongs to the initial stored energy

@@ -90,7 +90,9 @@ def wall_candidates(
                 hertz, young[ma], ratio[ma], ra, e_wall, nu_wall, ra, ra
             )
             pair_tan[c] = min(tan_friction[ma], tan_wall)
-    return particle[:m].copy(), start[: m + 1].copy(), wall[:count].copy(), normal_coefficient, shear_coefficient, pair_tan
+    return (
+        particle[:m].copy(), start[: m + 1].copy(), wall[:count].copy(), normal_coefficient, shear_coefficient, pair_tan
+    )
 
 
 @numba.njit(inline="always", cache=True)
