@@ -123,8 +123,8 @@ def make_wall_kernel(
     chunk), in candidate order. Each contact keeps its shear history and u_n; its force and stored energy (read only
     between calls) are written when ``store_outputs``. A contact that opens, or whose wall is switched off (a plane
     not active, the membrane for a particle that has not passed it: foil spheres never do), clears its slots
-    whenever that happens. A driven
-    plate's force on a particle does work on it: the drive's, booked in that particle's ``drive_work``.
+    whenever that happens. A driven plate's force on a particle does work on it: the drive's, booked in that
+    particle's ``drive_work``.
     """
     PLANE_WALLS = plane_walls
     CYLINDER = cylinder_wall or fill_tube  # the fill tube is a cylinder wall that touches granules only
