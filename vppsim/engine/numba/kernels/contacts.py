@@ -43,8 +43,8 @@ def pair_coefficients(hertz, owner, other, radius, material, young, ratio, tan_f
 
 #: Cost of a listed pair that does not touch, relative to one that does (a load and a distance test against the
 #: whole law). Measured on the settled column, one thread: its two halves by pair count, with 6 806 and 5 078
-#: touching pairs of 14 234 each, took 458 and 341 us, so a non-touching pair costs next to nothing; 0.1 keeps
-#: chunks of many empty pairs from being too long.
+#: touching pairs of 14 234 each, took 458 and 341 us, so a non-touching pair costs next to nothing. 0.1 is a
+#: chosen upper estimate (its load and distance test), not a fitted value.
 NON_TOUCHING_COST = 0.1
 
 
