@@ -147,8 +147,6 @@ class Simulation:
 
     # -- restart -------------------------------------------------------------------------------------
     _STATE_TUPLES = ("bodies", "materials", "pairs", "links", "centres", "walls")
-    #: Kernel work arrays, overwritten every step before they are read: not state, neither saved nor restored.
-    _SCRATCH = frozenset({"links.geometry"})
     _STATE_SCALARS = ("time", "steps", "particle_steps", "neighbour_builds", "_needs_rebuild", "_energy_offset",
                       "_initial_elastic_pending", "_removed")
 
@@ -160,7 +158,6 @@ class Simulation:
             f"{group}.{name}": value
             for group in self._STATE_TUPLES
             for name, value in getattr(self, group)._asdict().items()
-            if f"{group}.{name}" not in self._SCRATCH
         }
         with open(os.path.join(directory, "engine.npz"), "wb") as handle:
             np.savez(handle, **arrays)
@@ -178,10 +175,7 @@ class Simulation:
         with np.load(os.path.join(directory, "engine.npz")) as stored:
             for group in self._STATE_TUPLES:
                 current = getattr(self, group)
-                setattr(self, group, type(current)(**{
-                    name: getattr(current, name) if f"{group}.{name}" in self._SCRATCH else stored[f"{group}.{name}"]
-                    for name in current._fields
-                }))
+                setattr(self, group, type(current)(**{name: stored[f"{group}.{name}"] for name in current._fields}))
         for name in self._STATE_SCALARS:
             setattr(self, name, scalars[name])
         self.controls = Loads(**scalars["controls"])

@@ -81,7 +81,6 @@ class Links(NamedTuple):
     force_on_first: np.ndarray  # (L, 3) N, output (forces and torques go to the bodies' interaction sums)
     elastic_energy: np.ndarray  # (L,) J
     partners: np.ndarray  # (N, 4) int32 bonded partners of each particle, -1 padded (contact exclusion)
-    geometry: np.ndarray  # (L, 5) scratch of the link kernel's first pass: unit normal, length d [m], 1/d [1/m]
 
 
 class PressureCentres(NamedTuple):
@@ -214,7 +213,6 @@ def make_links(scene: Scene) -> Links:
         force_on_first=_zeros3(n_links),
         elastic_energy=np.zeros(n_links),
         partners=partners,
-        geometry=np.zeros((n_links, 5)),
     )
 
 

@@ -12,7 +12,6 @@ from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.laws import (
     contact_coefficients,
     contact_force,
-    relative_motion,
     rotate_shear,
     shear_kinematics_work,
     tangential_velocity,
@@ -92,6 +91,201 @@ def add_to_row(out, a, fx, fy, fz, tx, ty, tz, slip, work):
     out[a, KINEMATICS] += work
 
 
+#: Touching pairs per block of the pair kernel. A block's gathered inputs and its results (:data:`BLOCK_ROWS` rows
+#: of this many numbers, 22 KiB) stay in the L1 cache between the kernel's three loops.
+PAIR_BLOCK = 64
+
+# Rows of a block: what the gather loop loads for each touching pair (the branch vector, the radii, the law's
+# constants, the relative motion, the shear history and last normal) and what the law loop gives the scatter loop.
+(
+    BRANCH_X, BRANCH_Y, BRANCH_Z, DISTANCE_SQ, RADIUS_I, RADIUS_J, NORMAL_COEFF, SHEAR_COEFF, TAN_FRICTION,
+    VELOCITY_X, VELOCITY_Y, VELOCITY_Z, SPIN_SUM_X, SPIN_SUM_Y, SPIN_SUM_Z, SPIN_ARM_X, SPIN_ARM_Y, SPIN_ARM_Z,
+    HISTORY_X, HISTORY_Y, HISTORY_Z, OLD_NORMAL_X, OLD_NORMAL_Y, OLD_NORMAL_Z,
+    OVERLAP, OVERLAP_RATIO, NORMAL_X, NORMAL_Y, NORMAL_Z, SHEAR_X, SHEAR_Y, SHEAR_Z, ENERGY,
+    FORCE_ON_I_X, FORCE_ON_I_Y, FORCE_ON_I_Z, CROSS_X, CROSS_Y, CROSS_Z, ARM_I, ARM_J, SLIP_EACH, WORK_EACH,
+) = range(43)
+BLOCK_ROWS = 43
+
+
+@numba.njit(inline="always", cache=True)
+def _gather_touching(
+    friction, position, velocity, spin, radius, owner, other, normal_coefficient, shear_coefficient, tan_friction,
+    shear, last_normal, penetration, elastic, p, hi, block, listed,
+):
+    """Load the touching pairs from ``p`` on (until ``hi`` or a full block) into ``block``'s input rows and their
+    indices into ``listed``; a pair that just separated loses its history here. Returns (pairs in the block, the
+    next pair to look at)."""
+    n = 0
+    while p < hi and n < PAIR_BLOCK:
+        # unsigned body indices: no fix-up for negative indices at every access (see the link kernel)
+        i = np.uint64(owner[p])
+        j = np.uint64(other[p])
+        dx = position[j, 0] - position[i, 0]
+        dy = position[j, 1] - position[i, 1]
+        dz = position[j, 2] - position[i, 2]
+        ri = radius[i]
+        rj = radius[j]
+        touch = ri + rj
+        dist_sq = dx * dx + dy * dy + dz * dz
+        if dist_sq >= touch * touch:
+            # most listed pairs do not touch: no write unless the pair just separated
+            if penetration[p] > 0.0:
+                # Yade erases a separated interaction: its shear history is gone.
+                penetration[p] = -1.0
+                shear[p, 0] = 0.0
+                shear[p, 1] = 0.0
+                shear[p, 2] = 0.0
+                elastic[p] = 0.0
+            p += 1
+            continue
+        listed[n] = p
+        block[BRANCH_X, n] = dx
+        block[BRANCH_Y, n] = dy
+        block[BRANCH_Z, n] = dz
+        block[DISTANCE_SQ, n] = dist_sq
+        block[RADIUS_I, n] = ri
+        block[RADIUS_J, n] = rj
+        block[NORMAL_COEFF, n] = normal_coefficient[p]
+        block[SHEAR_COEFF, n] = shear_coefficient[p]
+        block[TAN_FRICTION, n] = tan_friction[p]
+        if friction:
+            # each body's velocity and spin loaded once (laws.relative_motion's sums and differences)
+            wix = spin[i, 0]
+            wiy = spin[i, 1]
+            wiz = spin[i, 2]
+            wjx = spin[j, 0]
+            wjy = spin[j, 1]
+            wjz = spin[j, 2]
+            block[VELOCITY_X, n] = velocity[j, 0] - velocity[i, 0]
+            block[VELOCITY_Y, n] = velocity[j, 1] - velocity[i, 1]
+            block[VELOCITY_Z, n] = velocity[j, 2] - velocity[i, 2]
+            block[SPIN_SUM_X, n] = wix + wjx
+            block[SPIN_SUM_Y, n] = wiy + wjy
+            block[SPIN_SUM_Z, n] = wiz + wjz
+            block[SPIN_ARM_X, n] = ri * wix + rj * wjx
+            block[SPIN_ARM_Y, n] = ri * wiy + rj * wjy
+            block[SPIN_ARM_Z, n] = ri * wiz + rj * wjz
+            block[HISTORY_X, n] = shear[p, 0]
+            block[HISTORY_Y, n] = shear[p, 1]
+            block[HISTORY_Z, n] = shear[p, 2]
+            block[OLD_NORMAL_X, n] = last_normal[p, 0]
+            block[OLD_NORMAL_Y, n] = last_normal[p, 1]
+            block[OLD_NORMAL_Z, n] = last_normal[p, 2]
+        n += 1
+        p += 1
+    return n, p
+
+
+@numba.njit(inline="always", cache=True)
+def _pair_law(hertz_mindlin, friction, block, n, dt):
+    """The contact law for the ``n`` touching pairs of ``block``, from its input rows to its result rows. No
+    indirect access and no loop-carried value, so LLVM runs it on vectors of pairs (AVX2: four at a time)."""
+    for e in range(n):
+        dist = math.sqrt(block[DISTANCE_SQ, e])
+        inv_dist = 1.0 / dist
+        nx = block[BRANCH_X, e] * inv_dist
+        ny = block[BRANCH_Y, e] * inv_dist
+        nz = block[BRANCH_Z, e] * inv_dist
+        ri = block[RADIUS_I, e]
+        rj = block[RADIUS_J, e]
+        touch = ri + rj
+        un = touch - dist
+        alpha = touch * inv_dist
+        rotated_x = 0.0
+        rotated_y = 0.0
+        rotated_z = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        dvx = dvy = dvz = sx = sy = sz = 0.0
+        if friction:
+            dvx = block[VELOCITY_X, e]
+            dvy = block[VELOCITY_Y, e]
+            dvz = block[VELOCITY_Z, e]
+            sx = block[SPIN_SUM_X, e]
+            sy = block[SPIN_SUM_Y, e]
+            sz = block[SPIN_SUM_Z, e]
+            # ScGeom::precompute: rotate the history with the frame (Yade)
+            ox = block[OLD_NORMAL_X, e]
+            oy = block[OLD_NORMAL_Y, e]
+            oz = block[OLD_NORMAL_Z, e]
+            twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
+            rotated_x, rotated_y, rotated_z = rotate_shear(
+                block[HISTORY_X, e], block[HISTORY_Y, e], block[HISTORY_Z, e], ox, oy, oz, nx, ny, nz, twist
+            )
+            # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
+            # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
+            tx, ty, tz = tangential_velocity(
+                dvx, dvy, dvz, block[SPIN_ARM_X, e], block[SPIN_ARM_Y, e], block[SPIN_ARM_Z, e], nx, ny, nz, alpha
+            )
+        normal_force, fsx, fsy, fsz, slip, energy = contact_force(
+            hertz_mindlin, friction, un, block[NORMAL_COEFF, e], block[SHEAR_COEFF, e], block[TAN_FRICTION, e],
+            rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,
+        )
+        fx = -(normal_force * nx + fsx)
+        fy = -(normal_force * ny + fsy)
+        fz = -(normal_force * nz + fsz)
+        work_each = 0.0
+        if friction:
+            work_each = 0.5 * shear_kinematics_work(
+                alpha, un, dvx, dvy, dvz, sx, sy, sz, nx, ny, nz,
+                rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
+            )
+        block[OVERLAP, e] = un
+        block[OVERLAP_RATIO, e] = un / min(ri, rj)
+        block[NORMAL_X, e] = nx
+        block[NORMAL_Y, e] = ny
+        block[NORMAL_Z, e] = nz
+        block[SHEAR_X, e] = fsx
+        block[SHEAR_Y, e] = fsy
+        block[SHEAR_Z, e] = fsz
+        block[ENERGY, e] = energy
+        block[FORCE_ON_I_X, e] = fx
+        block[FORCE_ON_I_Y, e] = fy
+        block[FORCE_ON_I_Z, e] = fz
+        # n x F; the torque on either body is its arm R - u_n/2 times this (Yade's sphericalBodies)
+        block[CROSS_X, e] = ny * fz - nz * fy
+        block[CROSS_Y, e] = nz * fx - nx * fz
+        block[CROSS_Z, e] = nx * fy - ny * fx
+        block[ARM_I, e] = ri - 0.5 * un
+        block[ARM_J, e] = rj - 0.5 * un
+        block[SLIP_EACH, e] = 0.5 * slip
+        block[WORK_EACH, e] = work_each
+
+
+@numba.njit(inline="always", cache=True)
+def _scatter(block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy, largest):
+    """Write the block's pairs' history and add their forces, torques, slip and work to both bodies' rows of the
+    layer ``out``, in pair order. Returns the larger of ``largest`` and the block's largest overlap ratio."""
+    for e in range(n):
+        q = listed[e]
+        i = np.uint64(owner[q])
+        j = np.uint64(other[q])
+        penetration[q] = block[OVERLAP, e]
+        largest = max(largest, block[OVERLAP_RATIO, e])
+        shear[q, 0] = block[SHEAR_X, e]
+        shear[q, 1] = block[SHEAR_Y, e]
+        shear[q, 2] = block[SHEAR_Z, e]
+        last_normal[q, 0] = block[NORMAL_X, e]
+        last_normal[q, 1] = block[NORMAL_Y, e]
+        last_normal[q, 2] = block[NORMAL_Z, e]
+        if store_energy:
+            elastic[q] = block[ENERGY, e]
+        fx = block[FORCE_ON_I_X, e]
+        fy = block[FORCE_ON_I_Y, e]
+        fz = block[FORCE_ON_I_Z, e]
+        cx = block[CROSS_X, e]
+        cy = block[CROSS_Y, e]
+        cz = block[CROSS_Z, e]
+        arm_i = block[ARM_I, e]
+        arm_j = block[ARM_J, e]
+        slip_each = block[SLIP_EACH, e]
+        work_each = block[WORK_EACH, e]
+        add_to_row(out, i, fx, fy, fz, arm_i * cx, arm_i * cy, arm_i * cz, slip_each, work_each)
+        add_to_row(out, j, -fx, -fy, -fz, arm_j * cx, arm_j * cy, arm_j * cz, slip_each, work_each)
+    return largest
+
+
 @functools.lru_cache(maxsize=None)
 def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True):
     """Return ``pair_forces(bodies, pairs, sums, dt, store_energy) -> max overlap ratio`` for the given effects
@@ -104,6 +298,15 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
     in chunk order. Writes never race and every sum has a fixed order, so a thread count gives one result.
     Per pair only the history (shear force, normal) and u_n are written, and the stored energy when
     ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
+
+    A chunk runs in blocks of up to :data:`PAIR_BLOCK` touching pairs: a scalar loop gathers their inputs (the
+    indirect loads), the law runs on them as vectors, and a scalar loop scatters the results (the indirect adds),
+    in pair order as before, so the forces, torques and histories are bit for bit those of a single loop (the
+    stored energy and the shear-kinematics work may differ in the last bit: LLVM fuses their products otherwise).
+    In a single loop the gathers and scatters keep LLVM from vectorising the law. Measured on the settled column,
+    one thread, the kernel alone (best of 15 interleaved windows): one loop 946 us, blocks 732 us, of which the
+    gather 408, the law 143 and the scatter 181. A branch-free gather (every pair's geometry stored, the count
+    advanced by the touch test) was slower: 1051 us.
     """
     FRICTION = friction
     HERTZ_MINDLIN = hertz_mindlin
@@ -128,86 +331,20 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
         for chunk in numba.prange(n_chunks):
             out = sums[chunk]
             chunk_max = 0.0
-            for p in range(chunk_start[chunk], chunk_start[chunk + 1]):
-                # unsigned body indices: no fix-up for negative indices at every access (see the link kernel)
-                i = np.uint64(owner[p])
-                j = np.uint64(other[p])
-                dx = position[j, 0] - position[i, 0]
-                dy = position[j, 1] - position[i, 1]
-                dz = position[j, 2] - position[i, 2]
-                ri = radius[i]
-                rj = radius[j]
-                touch = ri + rj
-                dist_sq = dx * dx + dy * dy + dz * dz
-                if dist_sq >= touch * touch:
-                    # most listed pairs do not touch: no square root, and no write unless the pair just separated
-                    if penetration[p] > 0.0:
-                        # Yade erases a separated interaction: its shear history is gone.
-                        penetration[p] = -1.0
-                        shear[p, 0] = 0.0
-                        shear[p, 1] = 0.0
-                        shear[p, 2] = 0.0
-                        elastic[p] = 0.0
-                    continue
-                dist = math.sqrt(dist_sq)
-                inv_dist = 1.0 / dist
-                nx = dx * inv_dist
-                ny = dy * inv_dist
-                nz = dz * inv_dist
-                un = touch - dist
-                penetration[p] = un
-                chunk_max = max(chunk_max, un / min(ri, rj))
-                rotated_x = 0.0
-                rotated_y = 0.0
-                rotated_z = 0.0
-                tx = 0.0
-                ty = 0.0
-                tz = 0.0
-                alpha = touch * inv_dist
-                dvx = dvy = dvz = sx = sy = sz = 0.0
-                if FRICTION:
-                    dvx, dvy, dvz, sx, sy, sz, wx, wy, wz, _, _, _ = relative_motion(velocity, spin, i, j, ri, rj)
-                    # ScGeom::precompute: rotate the history with the frame (Yade)
-                    ox = last_normal[p, 0]
-                    oy = last_normal[p, 1]
-                    oz = last_normal[p, 2]
-                    twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
-                    rotated_x, rotated_y, rotated_z = rotate_shear(
-                        shear[p, 0], shear[p, 1], shear[p, 2], ox, oy, oz, nx, ny, nz, twist
-                    )
-                    # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
-                    # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
-                    tx, ty, tz = tangential_velocity(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, alpha)
-                normal_force, fsx, fsy, fsz, slip, energy = contact_force(
-                    HERTZ_MINDLIN, FRICTION, un, normal_coefficient[p], shear_coefficient[p], tan_friction[p],
-                    rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,
+            block = np.empty((BLOCK_ROWS, PAIR_BLOCK))
+            listed = np.empty(PAIR_BLOCK, dtype=np.int64)
+            p = chunk_start[chunk]
+            hi = chunk_start[chunk + 1]
+            while p < hi:
+                n, p = _gather_touching(
+                    FRICTION, position, velocity, spin, radius, owner, other, normal_coefficient, shear_coefficient,
+                    tan_friction, shear, last_normal, penetration, elastic, p, hi, block, listed,
                 )
-                shear[p, 0] = fsx
-                shear[p, 1] = fsy
-                shear[p, 2] = fsz
-                last_normal[p, 0] = nx
-                last_normal[p, 1] = ny
-                last_normal[p, 2] = nz
-                if store_energy:
-                    elastic[p] = energy
-                fx = -(normal_force * nx + fsx)
-                fy = -(normal_force * ny + fsy)
-                fz = -(normal_force * nz + fsz)
-                # n x F; the torque on either body is its arm R - u_n/2 times this (Yade's sphericalBodies)
-                cx = ny * fz - nz * fy
-                cy = nz * fx - nx * fz
-                cz = nx * fy - ny * fx
-                arm_i = ri - 0.5 * un
-                arm_j = rj - 0.5 * un
-                work_each = 0.0
-                if FRICTION:
-                    work_each = 0.5 * shear_kinematics_work(
-                        alpha, un, dvx, dvy, dvz, sx, sy, sz, nx, ny, nz,
-                        rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
-                    )
-                slip_each = 0.5 * slip
-                add_to_row(out, i, fx, fy, fz, arm_i * cx, arm_i * cy, arm_i * cz, slip_each, work_each)
-                add_to_row(out, j, -fx, -fy, -fz, arm_j * cx, arm_j * cy, arm_j * cz, slip_each, work_each)
+                _pair_law(HERTZ_MINDLIN, FRICTION, block, n, dt)
+                chunk_max = _scatter(
+                    block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy,
+                    chunk_max,
+                )
             max_overlap = max(max_overlap, chunk_max)
         return max_overlap
 

@@ -14,7 +14,155 @@ import numpy as np
 
 from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.kernels.contacts import add_to_row
-from vppsim.engine.numba.laws import relative_motion, rotate_shear, shear_kinematics_work, tangential_velocity
+from vppsim.engine.numba.laws import rotate_shear, shear_kinematics_work, tangential_velocity
+
+
+#: Links per block of the link kernel (gathered, computed and scattered in turn, as the pair kernel's blocks).
+LINK_BLOCK = 64
+
+# Rows of a block: the gathered inputs, then the law's results for the scatter loop.
+(
+    BRANCH_X, BRANCH_Y, BRANCH_Z, RADIUS_A, RADIUS_B, REST_LENGTH,
+    VELOCITY_X, VELOCITY_Y, VELOCITY_Z, SPIN_SUM_X, SPIN_SUM_Y, SPIN_SUM_Z, SPIN_ARM_X, SPIN_ARM_Y, SPIN_ARM_Z,
+    SPIN_DIFF_X, SPIN_DIFF_Y, SPIN_DIFF_Z, HISTORY_X, HISTORY_Y, HISTORY_Z, MOMENT_X, MOMENT_Y, MOMENT_Z,
+    OLD_NORMAL_X, OLD_NORMAL_Y, OLD_NORMAL_Z,
+    NORMAL_X, NORMAL_Y, NORMAL_Z, SHEAR_X, SHEAR_Y, SHEAR_Z, FORCE_X, FORCE_Y, FORCE_Z,
+    CROSS_X, CROSS_Y, CROSS_Z, ARM_A, ARM_B, STIFFNESS, OVERLAP, WORK_EACH,
+) = range(44)
+BLOCK_ROWS = 44
+
+
+@numba.njit(inline="always", cache=True)
+def _gather_links(bending, position, velocity, spin, radius, first, second, rest, shear, moment, last_normal, lo, n, block):
+    """Load links ``lo:lo+n``'s geometry, relative motion and history into ``block``'s input rows."""
+    for e in range(n):
+        q = lo + e
+        # unsigned body indices: Numba then indexes without its fix-up for negative indices (a shift, a mask and an
+        # add per access; measured in the links' former two-pass kernel: 51 -> 47 ns a link, best of 41 windows)
+        a = np.uint64(first[q])
+        b = np.uint64(second[q])
+        ra = radius[a]
+        rb = radius[b]
+        block[BRANCH_X, e] = position[b, 0] - position[a, 0]
+        block[BRANCH_Y, e] = position[b, 1] - position[a, 1]
+        block[BRANCH_Z, e] = position[b, 2] - position[a, 2]
+        block[RADIUS_A, e] = ra
+        block[RADIUS_B, e] = rb
+        block[REST_LENGTH, e] = rest[q]
+        # each body's velocity and spin loaded once (laws.relative_motion's sums and differences)
+        wax = spin[a, 0]
+        way = spin[a, 1]
+        waz = spin[a, 2]
+        wbx = spin[b, 0]
+        wby = spin[b, 1]
+        wbz = spin[b, 2]
+        block[VELOCITY_X, e] = velocity[b, 0] - velocity[a, 0]
+        block[VELOCITY_Y, e] = velocity[b, 1] - velocity[a, 1]
+        block[VELOCITY_Z, e] = velocity[b, 2] - velocity[a, 2]
+        block[SPIN_SUM_X, e] = wax + wbx
+        block[SPIN_SUM_Y, e] = way + wby
+        block[SPIN_SUM_Z, e] = waz + wbz
+        block[SPIN_ARM_X, e] = ra * wax + rb * wbx
+        block[SPIN_ARM_Y, e] = ra * way + rb * wby
+        block[SPIN_ARM_Z, e] = ra * waz + rb * wbz
+        block[HISTORY_X, e] = shear[q, 0]
+        block[HISTORY_Y, e] = shear[q, 1]
+        block[HISTORY_Z, e] = shear[q, 2]
+        block[OLD_NORMAL_X, e] = last_normal[q, 0]
+        block[OLD_NORMAL_Y, e] = last_normal[q, 1]
+        block[OLD_NORMAL_Z, e] = last_normal[q, 2]
+        if bending:
+            block[SPIN_DIFF_X, e] = wbx - wax
+            block[SPIN_DIFF_Y, e] = wby - way
+            block[SPIN_DIFF_Z, e] = wbz - waz
+            block[MOMENT_X, e] = moment[q, 0]
+            block[MOMENT_Y, e] = moment[q, 1]
+            block[MOMENT_Z, e] = moment[q, 2]
+
+
+@numba.njit(inline="always", cache=True)
+def _link_law(bending, block, n, dt, kn_tension, kn_compression, ks, kr):
+    """The link law for the ``n`` links of ``block``, from its input rows to its result rows; vectorised by LLVM
+    like the pair law (no indirect access, no loop-carried value)."""
+    for e in range(n):
+        dx = block[BRANCH_X, e]
+        dy = block[BRANCH_Y, e]
+        dz = block[BRANCH_Z, e]
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+        inv_dist = 1.0 / dist
+        nx = dx * inv_dist
+        ny = dy * inv_dist
+        nz = dz * inv_dist
+        ra = block[RADIUS_A, e]
+        rb = block[RADIUS_B, e]
+        alpha = (ra + rb) * inv_dist
+        un = block[REST_LENGTH, e] - dist
+        kn = kn_compression if un > 0.0 else kn_tension
+        normal_force = kn * un
+        ox = block[OLD_NORMAL_X, e]
+        oy = block[OLD_NORMAL_Y, e]
+        oz = block[OLD_NORMAL_Z, e]
+        if ox == 0.0 and oy == 0.0 and oz == 0.0:
+            ox = nx
+            oy = ny
+            oz = nz
+        dvx = block[VELOCITY_X, e]
+        dvy = block[VELOCITY_Y, e]
+        dvz = block[VELOCITY_Z, e]
+        sx = block[SPIN_SUM_X, e]
+        sy = block[SPIN_SUM_Y, e]
+        sz = block[SPIN_SUM_Z, e]
+        twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
+        fsx, fsy, fsz = rotate_shear(
+            block[HISTORY_X, e], block[HISTORY_Y, e], block[HISTORY_Z, e], ox, oy, oz, nx, ny, nz, twist
+        )
+        # Yade's avoidGranularRatcheting, as for contacts: translation scaled by (R1+R2)/(R1+R2-u_n) = (R1+R2)/d
+        tx, ty, tz = tangential_velocity(
+            dvx, dvy, dvz, block[SPIN_ARM_X, e], block[SPIN_ARM_Y, e], block[SPIN_ARM_Z, e], nx, ny, nz, alpha
+        )
+        rotated_x = fsx
+        rotated_y = fsy
+        rotated_z = fsz
+        fsx -= ks * tx * dt
+        fsy -= ks * ty * dt
+        fsz -= ks * tz * dt
+        # the contact point sits half the geometric overlap inside each radius (outside for a stretched link)
+        geometric_overlap = ra + rb - dist
+        block[WORK_EACH, e] = 0.5 * shear_kinematics_work(
+            alpha, geometric_overlap, dvx, dvy, dvz, sx, sy, sz, nx, ny, nz,
+            rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
+        )
+        fx = -(normal_force * nx + fsx)
+        fy = -(normal_force * ny + fsy)
+        fz = -(normal_force * nz + fsz)
+        block[NORMAL_X, e] = nx
+        block[NORMAL_Y, e] = ny
+        block[NORMAL_Z, e] = nz
+        block[SHEAR_X, e] = fsx
+        block[SHEAR_Y, e] = fsy
+        block[SHEAR_Z, e] = fsz
+        block[FORCE_X, e] = fx
+        block[FORCE_Y, e] = fy
+        block[FORCE_Z, e] = fz
+        block[CROSS_X, e] = ny * fz - nz * fy
+        block[CROSS_Y, e] = nz * fx - nx * fz
+        block[CROSS_Z, e] = nx * fy - ny * fx
+        block[ARM_A, e] = ra - 0.5 * geometric_overlap
+        block[ARM_B, e] = rb - 0.5 * geometric_overlap
+        block[STIFFNESS, e] = kn
+        block[OVERLAP, e] = un
+        if bending:
+            # incremental bending moment from the tangential relative spin, carried with the frame
+            mx, my, mz = rotate_shear(
+                block[MOMENT_X, e], block[MOMENT_Y, e], block[MOMENT_Z, e], ox, oy, oz, nx, ny, nz, twist
+            )
+            dwx = block[SPIN_DIFF_X, e]
+            dwy = block[SPIN_DIFF_Y, e]
+            dwz = block[SPIN_DIFF_Z, e]
+            wn = dwx * nx + dwy * ny + dwz * nz
+            block[MOMENT_X, e] = mx - kr * (dwx - wn * nx) * dt
+            block[MOMENT_Y, e] = my - kr * (dwy - wn * ny) * dt
+            block[MOMENT_Z, e] = mz - kr * (dwz - wn * nz) * dt
 
 
 @functools.lru_cache(maxsize=None)
@@ -25,6 +173,8 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
     force, torque and shear-kinematics work to both particles' rows in its layer ``sums[chunk]`` and writes the
     link's own history; no writes race. The outputs (force on the first particle, stored energy) are written
     when ``store_outputs``: they are read only between calls, and the time loop asks for them on a call's last step.
+    A chunk runs in blocks of :data:`LINK_BLOCK` links: gathered, computed as vectors, scattered (the pair
+    kernel's scheme).
     """
     FOIL_BENDING = foil_bending
 
@@ -49,105 +199,60 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
         kr = params.link_bending_stiffness
         n_links = first.shape[0]
         n_chunks = sums.shape[0]
-        geometry = links.geometry
         for chunk in numba.prange(n_chunks):
             out = sums[chunk]
-            lo = chunk * n_links // n_chunks
+            block = np.empty((BLOCK_ROWS, LINK_BLOCK))
             hi = (chunk + 1) * n_links // n_chunks
-            # Two passes: the square root and the division of every link first, then the forces. In one pass each
-            # link's long chain of dependent operations starts with them, and the core cannot overlap one link with
-            # the next; split, the forces pass starts from loaded numbers (measured on the Table 1 drive's 12 139
-            # links, one thread, same process: 62 -> 46 ns a link, best of 25 interleaved windows).
-            for q in range(lo, hi):
-                # unsigned body indices: Numba then indexes without its fix-up for negative indices (a shift, a mask
-                # and an add per access; measured with the split below: 51 -> 47 ns a link, best of 41 windows)
-                a = np.uint64(first[q])
-                b = np.uint64(second[q])
-                dx = position[b, 0] - position[a, 0]
-                dy = position[b, 1] - position[a, 1]
-                dz = position[b, 2] - position[a, 2]
-                dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-                inv_dist = 1.0 / dist
-                geometry[q, 0] = dx * inv_dist
-                geometry[q, 1] = dy * inv_dist
-                geometry[q, 2] = dz * inv_dist
-                geometry[q, 3] = dist
-                geometry[q, 4] = inv_dist
-            for q in range(lo, hi):
-                a = np.uint64(first[q])
-                b = np.uint64(second[q])
-                nx = geometry[q, 0]
-                ny = geometry[q, 1]
-                nz = geometry[q, 2]
-                dist = geometry[q, 3]
-                inv_dist = geometry[q, 4]
-                ra = radius[a]
-                rb = radius[b]
-                alpha = (ra + rb) * inv_dist
-                un = rest[q] - dist
-                kn = kn_compression if un > 0.0 else kn_tension
-                normal_force = kn * un
-                ox = last_normal[q, 0]
-                oy = last_normal[q, 1]
-                oz = last_normal[q, 2]
-                if ox == 0.0 and oy == 0.0 and oz == 0.0:
-                    ox = nx
-                    oy = ny
-                    oz = nz
-                dvx, dvy, dvz, sx, sy, sz, wx, wy, wz, dwx, dwy, dwz = relative_motion(velocity, spin, a, b, ra, rb)
-                twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
-                fsx, fsy, fsz = rotate_shear(shear[q, 0], shear[q, 1], shear[q, 2], ox, oy, oz, nx, ny, nz, twist)
-                # Yade's avoidGranularRatcheting, as for contacts: translation scaled by (R1+R2)/(R1+R2-u_n) = (R1+R2)/d
-                tx, ty, tz = tangential_velocity(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, alpha)
-                rotated_x = fsx
-                rotated_y = fsy
-                rotated_z = fsz
-                fsx -= ks * tx * dt
-                fsy -= ks * ty * dt
-                fsz -= ks * tz * dt
-                # the contact point sits half the geometric overlap inside each radius (outside for a stretched link)
-                geometric_overlap = ra + rb - dist
-                work_each = 0.5 * shear_kinematics_work(
-                    alpha, geometric_overlap, dvx, dvy, dvz, sx, sy, sz, nx, ny, nz,
-                    rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
+            for lo in range(chunk * n_links // n_chunks, hi, LINK_BLOCK):
+                n = min(LINK_BLOCK, hi - lo)
+                _gather_links(
+                    FOIL_BENDING, position, velocity, spin, radius, first, second, rest, shear, moment, last_normal,
+                    lo, n, block,
                 )
-                shear[q, 0] = fsx
-                shear[q, 1] = fsy
-                shear[q, 2] = fsz
-                last_normal[q, 0] = nx
-                last_normal[q, 1] = ny
-                last_normal[q, 2] = nz
-                fx = -(normal_force * nx + fsx)
-                fy = -(normal_force * ny + fsy)
-                fz = -(normal_force * nz + fsz)
-                if store_outputs:
-                    force_out[q, 0] = fx
-                    force_out[q, 1] = fy
-                    force_out[q, 2] = fz
-                arm_a = ra - 0.5 * geometric_overlap
-                arm_b = rb - 0.5 * geometric_overlap
-                cx = ny * fz - nz * fy
-                cy = nz * fx - nx * fz
-                cz = nx * fy - ny * fx
-                mx = 0.0
-                my = 0.0
-                mz = 0.0
-                if FOIL_BENDING:
-                    # incremental bending moment from the tangential relative spin, carried with the frame
-                    mx, my, mz = rotate_shear(moment[q, 0], moment[q, 1], moment[q, 2], ox, oy, oz, nx, ny, nz, twist)
-                    wn = dwx * nx + dwy * ny + dwz * nz
-                    mx -= kr * (dwx - wn * nx) * dt
-                    my -= kr * (dwy - wn * ny) * dt
-                    mz -= kr * (dwz - wn * nz) * dt
-                    moment[q, 0] = mx
-                    moment[q, 1] = my
-                    moment[q, 2] = mz
-                add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz, 0.0, work_each)
-                add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, 0.0, work_each)
-                if store_outputs:
-                    energy = 0.5 * kn * un * un + half_compliance * (fsx * fsx + fsy * fsy + fsz * fsz)
+                _link_law(FOIL_BENDING, block, n, dt, kn_tension, kn_compression, ks, kr)
+                for e in range(n):
+                    q = lo + e
+                    a = np.uint64(first[q])
+                    b = np.uint64(second[q])
+                    fsx = block[SHEAR_X, e]
+                    fsy = block[SHEAR_Y, e]
+                    fsz = block[SHEAR_Z, e]
+                    shear[q, 0] = fsx
+                    shear[q, 1] = fsy
+                    shear[q, 2] = fsz
+                    last_normal[q, 0] = block[NORMAL_X, e]
+                    last_normal[q, 1] = block[NORMAL_Y, e]
+                    last_normal[q, 2] = block[NORMAL_Z, e]
+                    fx = block[FORCE_X, e]
+                    fy = block[FORCE_Y, e]
+                    fz = block[FORCE_Z, e]
+                    cx = block[CROSS_X, e]
+                    cy = block[CROSS_Y, e]
+                    cz = block[CROSS_Z, e]
+                    arm_a = block[ARM_A, e]
+                    arm_b = block[ARM_B, e]
+                    work_each = block[WORK_EACH, e]
+                    mx = 0.0
+                    my = 0.0
+                    mz = 0.0
                     if FOIL_BENDING:
-                        energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
-                    elastic[q] = energy
+                        mx = block[MOMENT_X, e]
+                        my = block[MOMENT_Y, e]
+                        mz = block[MOMENT_Z, e]
+                        moment[q, 0] = mx
+                        moment[q, 1] = my
+                        moment[q, 2] = mz
+                    add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz, 0.0, work_each)
+                    add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, 0.0, work_each)
+                    if store_outputs:
+                        force_out[q, 0] = fx
+                        force_out[q, 1] = fy
+                        force_out[q, 2] = fz
+                        kn = block[STIFFNESS, e]
+                        un = block[OVERLAP, e]
+                        energy = 0.5 * kn * un * un + half_compliance * (fsx * fsx + fsy * fsy + fsz * fsz)
+                        if FOIL_BENDING:
+                            energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
+                        elastic[q] = energy
 
     return compile_variant(link_forces, parallel, foil_bending=foil_bending)
