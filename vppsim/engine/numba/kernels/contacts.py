@@ -305,8 +305,10 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
     stored energy and the shear-kinematics work may differ in the last bit: LLVM fuses their products otherwise).
     In a single loop the gathers and scatters keep LLVM from vectorising the law. Measured on the settled column,
     one thread, the kernel alone (best of 15 interleaved windows): one loop 946 us, blocks 732 us, of which the
-    gather 408, the law 143 and the scatter 181. A branch-free gather (every pair's geometry stored, the count
-    advanced by the touch test) was slower: 1051 us.
+    gather 408, the law 143 and the scatter 181. In the column's whole step the gain does not show (side by side
+    with the single loop, 16 rounds: 1.02×): its gathers and scatters are bound by memory latency. On the Table-1
+    drive the pairs are 1.15× faster alone. A branch-free gather (every pair's geometry stored, the count advanced
+    by the touch test) was slower: 1051 us.
     """
     FRICTION = friction
     HERTZ_MINDLIN = hertz_mindlin
