@@ -12,6 +12,7 @@ from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.laws import (
     contact_coefficients,
     contact_force,
+    relative_motion,
     rotate_shear,
     shear_kinematics_work,
     tangential_velocity,
@@ -47,15 +48,22 @@ def pair_coefficients(hertz, owner, other, radius, material, young, ratio, tan_f
 NON_TOUCHING_COST = 0.1
 
 
+@numba.njit(inline="always", cache=True)
+def _pair_cost(penetration):
+    """A listed pair's cost in the pair kernel: 1 if it touches (``penetration`` > 0), else
+    :data:`NON_TOUCHING_COST`."""
+    return 1.0 if penetration > 0.0 else NON_TOUCHING_COST
+
+
 @numba.njit(cache=True)
 def balanced_chunks(penetration, n_chunks):
-    """Bounds (n_chunks+1,) of ``n_chunks`` runs of consecutive pairs of about equal cost, the touching pairs
-    (``penetration`` > 0, as carried into a new list) counted 1 and the others :data:`NON_TOUCHING_COST`. Cut by
-    pair count, the chunks of a packing under gravity differ by a third in their touching pairs (the column)."""
+    """Bounds (n_chunks+1,) of ``n_chunks`` runs of consecutive pairs of about equal cost (:func:`_pair_cost`, from
+    the penetration carried into a new list). Cut by pair count, the chunks of a packing under gravity differ by a
+    third in their touching pairs (the column)."""
     n_pairs = penetration.shape[0]
     total = 0.0
     for p in range(n_pairs):
-        total += 1.0 if penetration[p] > 0.0 else NON_TOUCHING_COST
+        total += _pair_cost(penetration[p])
     bounds = np.empty(n_chunks + 1, dtype=np.int64)
     bounds[0] = 0
     chunk = 1
@@ -64,7 +72,7 @@ def balanced_chunks(penetration, n_chunks):
         while chunk < n_chunks and cost >= total * chunk / n_chunks:
             bounds[chunk] = p
             chunk += 1
-        cost += 1.0 if penetration[p] > 0.0 else NON_TOUCHING_COST
+        cost += _pair_cost(penetration[p])
     while chunk <= n_chunks:
         bounds[chunk] = n_pairs
         chunk += 1
@@ -95,16 +103,131 @@ def add_to_row(out, a, fx, fy, fz, tx, ty, tz, slip, work):
 #: of this many numbers, 22 KiB) stay in the L1 cache between the kernel's three loops.
 PAIR_BLOCK = 64
 
-# Rows of a block: what the gather loop loads for each touching pair (the branch vector, the radii, the law's
-# constants, the relative motion, the shear history and last normal) and what the law loop gives the scatter loop.
+# Rows of a block. The first ones the pair and link blocks share: the relative motion and the shear history with
+# the normal it was last turned to (:func:`gather_motion`, :func:`rotated_shear_and_slip_velocity`), and the law's
+# results for the scatter (:func:`store_interaction`, :func:`scatter_interaction`): the new normal and shear
+# history, the force on the first body (i of a pair, a of a link), n x F, the two torque arms and each body's half
+# of the shear-kinematics work.
 (
-    BRANCH_X, BRANCH_Y, BRANCH_Z, DISTANCE_SQ, RADIUS_I, RADIUS_J, NORMAL_COEFF, SHEAR_COEFF, TAN_FRICTION,
     VELOCITY_X, VELOCITY_Y, VELOCITY_Z, SPIN_SUM_X, SPIN_SUM_Y, SPIN_SUM_Z, SPIN_ARM_X, SPIN_ARM_Y, SPIN_ARM_Z,
     HISTORY_X, HISTORY_Y, HISTORY_Z, OLD_NORMAL_X, OLD_NORMAL_Y, OLD_NORMAL_Z,
-    OVERLAP, OVERLAP_RATIO, NORMAL_X, NORMAL_Y, NORMAL_Z, SHEAR_X, SHEAR_Y, SHEAR_Z, ENERGY,
-    FORCE_ON_I_X, FORCE_ON_I_Y, FORCE_ON_I_Z, CROSS_X, CROSS_Y, CROSS_Z, ARM_I, ARM_J, SLIP_EACH, WORK_EACH,
-) = range(43)
-BLOCK_ROWS = 43
+    NORMAL_X, NORMAL_Y, NORMAL_Z, SHEAR_X, SHEAR_Y, SHEAR_Z, FORCE_ON_FIRST_X, FORCE_ON_FIRST_Y, FORCE_ON_FIRST_Z,
+    CROSS_X, CROSS_Y, CROSS_Z, ARM_FIRST, ARM_SECOND, WORK_EACH,
+) = range(30)
+SHARED_ROWS = 30
+# Then a pair's own: what the gather loop loads besides (the branch vector, the radii, the law's constants) and
+# what the law gives its scatter besides.
+(
+    BRANCH_X, BRANCH_Y, BRANCH_Z, DISTANCE_SQ, RADIUS_I, RADIUS_J, NORMAL_COEFF, SHEAR_COEFF, TAN_FRICTION,
+    OVERLAP, OVERLAP_RATIO, ENERGY, SLIP_EACH,
+) = range(SHARED_ROWS, SHARED_ROWS + 13)
+BLOCK_ROWS = SHARED_ROWS + 13
+
+
+@numba.njit(inline="always", cache=True)
+def load_rows(block, row, e, source, q):
+    """Copy the vector ``source[q]`` (3,) into column ``e`` of the block's rows ``row``, ``row + 1``, ``row + 2``."""
+    for d in range(3):
+        block[row + d, e] = source[q, d]
+
+
+@numba.njit(inline="always", cache=True)
+def store_rows(target, q, block, row, e):
+    """Copy column ``e`` of the block's rows ``row`` to ``row + 2`` into the vector ``target[q]`` (3,)."""
+    for d in range(3):
+        target[q, d] = block[row + d, e]
+
+
+@numba.njit(inline="always", cache=True)
+def gather_motion(block, e, velocity, spin, a, b, radius_a, radius_b, shear, last_normal, q):
+    """Load bodies a and b's relative motion (:func:`laws.relative_motion`: each body's velocity and spin once)
+    and interaction q's shear history and last normal into column ``e`` of the block's shared rows; returns
+    ω_b − ω_a (a link's bending)."""
+    dvx, dvy, dvz, sx, sy, sz, wx, wy, wz, dwx, dwy, dwz = relative_motion(velocity, spin, a, b, radius_a, radius_b)
+    block[VELOCITY_X, e] = dvx
+    block[VELOCITY_Y, e] = dvy
+    block[VELOCITY_Z, e] = dvz
+    block[SPIN_SUM_X, e] = sx
+    block[SPIN_SUM_Y, e] = sy
+    block[SPIN_SUM_Z, e] = sz
+    block[SPIN_ARM_X, e] = wx
+    block[SPIN_ARM_Y, e] = wy
+    block[SPIN_ARM_Z, e] = wz
+    load_rows(block, HISTORY_X, e, shear, q)
+    load_rows(block, OLD_NORMAL_X, e, last_normal, q)
+    return dwx, dwy, dwz
+
+
+@numba.njit(inline="always", cache=True)
+def rotated_shear_and_slip_velocity(block, e, ox, oy, oz, nx, ny, nz, alpha, dt):
+    """For column ``e`` of a block: the shear history carried from the old normal (ox, oy, oz) to the new one
+    (ScGeom::precompute: the frame's turn, then its twist by the mean spin), and the tangential velocity the spring
+    sees (laws.tangential_velocity, Yade's avoidGranularRatcheting: translation x ``alpha``). Returns (rotated
+    history x, y, z, tangential velocity x, y, z, v_b − v_a x, y, z, ω_a + ω_b x, y, z, twist angle)."""
+    dvx = block[VELOCITY_X, e]
+    dvy = block[VELOCITY_Y, e]
+    dvz = block[VELOCITY_Z, e]
+    sx = block[SPIN_SUM_X, e]
+    sy = block[SPIN_SUM_Y, e]
+    sz = block[SPIN_SUM_Z, e]
+    twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
+    rotated_x, rotated_y, rotated_z = rotate_shear(
+        block[HISTORY_X, e], block[HISTORY_Y, e], block[HISTORY_Z, e], ox, oy, oz, nx, ny, nz, twist
+    )
+    # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
+    tx, ty, tz = tangential_velocity(
+        dvx, dvy, dvz, block[SPIN_ARM_X, e], block[SPIN_ARM_Y, e], block[SPIN_ARM_Z, e], nx, ny, nz, alpha
+    )
+    return rotated_x, rotated_y, rotated_z, tx, ty, tz, dvx, dvy, dvz, sx, sy, sz, twist
+
+
+@numba.njit(inline="always", cache=True)
+def store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, arm_first, arm_second, work_each):
+    """Put an interaction's results into column ``e`` of the block's shared rows: the normal, the new shear force
+    (the history), the force on the first body -(F_n n + F_s), n x F (the torque on either body is its arm
+    R - u_n/2 times this, Yade's sphericalBodies), the two arms and each body's half of the shear-kinematics work."""
+    fx = -(normal_force * nx + fsx)
+    fy = -(normal_force * ny + fsy)
+    fz = -(normal_force * nz + fsz)
+    block[NORMAL_X, e] = nx
+    block[NORMAL_Y, e] = ny
+    block[NORMAL_Z, e] = nz
+    block[SHEAR_X, e] = fsx
+    block[SHEAR_Y, e] = fsy
+    block[SHEAR_Z, e] = fsz
+    block[FORCE_ON_FIRST_X, e] = fx
+    block[FORCE_ON_FIRST_Y, e] = fy
+    block[FORCE_ON_FIRST_Z, e] = fz
+    block[CROSS_X, e] = ny * fz - nz * fy
+    block[CROSS_Y, e] = nz * fx - nx * fz
+    block[CROSS_Z, e] = nx * fy - ny * fx
+    block[ARM_FIRST, e] = arm_first
+    block[ARM_SECOND, e] = arm_second
+    block[WORK_EACH, e] = work_each
+
+
+@numba.njit(inline="always", cache=True)
+def scatter_interaction(block, e, q, a, b, shear, last_normal, out, slip_each, with_moment, mx, my, mz):
+    """Write interaction q's history (shear force, normal) from column ``e`` of a block, and add its force, torques,
+    slip and work to bodies a's and b's rows of the layer ``out``. ``with_moment`` (a constant): a link's bending
+    moment (mx, my, mz; zero without bending) is taken from a's torque and added to b's."""
+    store_rows(shear, q, block, SHEAR_X, e)
+    store_rows(last_normal, q, block, NORMAL_X, e)
+    fx = block[FORCE_ON_FIRST_X, e]
+    fy = block[FORCE_ON_FIRST_Y, e]
+    fz = block[FORCE_ON_FIRST_Z, e]
+    cx = block[CROSS_X, e]
+    cy = block[CROSS_Y, e]
+    cz = block[CROSS_Z, e]
+    arm_a = block[ARM_FIRST, e]
+    arm_b = block[ARM_SECOND, e]
+    work_each = block[WORK_EACH, e]
+    if with_moment:
+        add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz, slip_each, work_each)
+        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, slip_each, work_each)
+    else:
+        add_to_row(out, a, fx, fy, fz, arm_a * cx, arm_a * cy, arm_a * cz, slip_each, work_each)
+        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx, arm_b * cy, arm_b * cz, slip_each, work_each)
 
 
 @numba.njit(inline="always", cache=True)
@@ -149,28 +272,7 @@ def _gather_touching(
         block[SHEAR_COEFF, n] = shear_coefficient[p]
         block[TAN_FRICTION, n] = tan_friction[p]
         if friction:
-            # each body's velocity and spin loaded once (laws.relative_motion's sums and differences)
-            wix = spin[i, 0]
-            wiy = spin[i, 1]
-            wiz = spin[i, 2]
-            wjx = spin[j, 0]
-            wjy = spin[j, 1]
-            wjz = spin[j, 2]
-            block[VELOCITY_X, n] = velocity[j, 0] - velocity[i, 0]
-            block[VELOCITY_Y, n] = velocity[j, 1] - velocity[i, 1]
-            block[VELOCITY_Z, n] = velocity[j, 2] - velocity[i, 2]
-            block[SPIN_SUM_X, n] = wix + wjx
-            block[SPIN_SUM_Y, n] = wiy + wjy
-            block[SPIN_SUM_Z, n] = wiz + wjz
-            block[SPIN_ARM_X, n] = ri * wix + rj * wjx
-            block[SPIN_ARM_Y, n] = ri * wiy + rj * wjy
-            block[SPIN_ARM_Z, n] = ri * wiz + rj * wjz
-            block[HISTORY_X, n] = shear[p, 0]
-            block[HISTORY_Y, n] = shear[p, 1]
-            block[HISTORY_Z, n] = shear[p, 2]
-            block[OLD_NORMAL_X, n] = last_normal[p, 0]
-            block[OLD_NORMAL_Y, n] = last_normal[p, 1]
-            block[OLD_NORMAL_Z, n] = last_normal[p, 2]
+            gather_motion(block, n, velocity, spin, i, j, ri, rj, shear, last_normal, p)
         n += 1
         p += 1
     return n, p
@@ -199,58 +301,24 @@ def _pair_law(hertz_mindlin, friction, block, n, dt):
         tz = 0.0
         dvx = dvy = dvz = sx = sy = sz = 0.0
         if friction:
-            dvx = block[VELOCITY_X, e]
-            dvy = block[VELOCITY_Y, e]
-            dvz = block[VELOCITY_Z, e]
-            sx = block[SPIN_SUM_X, e]
-            sy = block[SPIN_SUM_Y, e]
-            sz = block[SPIN_SUM_Z, e]
-            # ScGeom::precompute: rotate the history with the frame (Yade)
-            ox = block[OLD_NORMAL_X, e]
-            oy = block[OLD_NORMAL_Y, e]
-            oz = block[OLD_NORMAL_Z, e]
-            twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
-            rotated_x, rotated_y, rotated_z = rotate_shear(
-                block[HISTORY_X, e], block[HISTORY_Y, e], block[HISTORY_Z, e], ox, oy, oz, nx, ny, nz, twist
-            )
-            # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
-            # Yade's avoidGranularRatcheting (on by default): translation scaled by (R1+R2)/(R1+R2-u_n)
-            tx, ty, tz = tangential_velocity(
-                dvx, dvy, dvz, block[SPIN_ARM_X, e], block[SPIN_ARM_Y, e], block[SPIN_ARM_Z, e], nx, ny, nz, alpha
+            rotated_x, rotated_y, rotated_z, tx, ty, tz, dvx, dvy, dvz, sx, sy, sz, _ = rotated_shear_and_slip_velocity(
+                block, e, block[OLD_NORMAL_X, e], block[OLD_NORMAL_Y, e], block[OLD_NORMAL_Z, e], nx, ny, nz, alpha, dt
             )
         normal_force, fsx, fsy, fsz, slip, energy = contact_force(
             hertz_mindlin, friction, un, block[NORMAL_COEFF, e], block[SHEAR_COEFF, e], block[TAN_FRICTION, e],
             rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,
         )
-        fx = -(normal_force * nx + fsx)
-        fy = -(normal_force * ny + fsy)
-        fz = -(normal_force * nz + fsz)
         work_each = 0.0
         if friction:
             work_each = 0.5 * shear_kinematics_work(
                 alpha, un, dvx, dvy, dvz, sx, sy, sz, nx, ny, nz,
                 rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
             )
+        store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, ri - 0.5 * un, rj - 0.5 * un, work_each)
         block[OVERLAP, e] = un
         block[OVERLAP_RATIO, e] = un / min(ri, rj)
-        block[NORMAL_X, e] = nx
-        block[NORMAL_Y, e] = ny
-        block[NORMAL_Z, e] = nz
-        block[SHEAR_X, e] = fsx
-        block[SHEAR_Y, e] = fsy
-        block[SHEAR_Z, e] = fsz
         block[ENERGY, e] = energy
-        block[FORCE_ON_I_X, e] = fx
-        block[FORCE_ON_I_Y, e] = fy
-        block[FORCE_ON_I_Z, e] = fz
-        # n x F; the torque on either body is its arm R - u_n/2 times this (Yade's sphericalBodies)
-        block[CROSS_X, e] = ny * fz - nz * fy
-        block[CROSS_Y, e] = nz * fx - nx * fz
-        block[CROSS_Z, e] = nx * fy - ny * fx
-        block[ARM_I, e] = ri - 0.5 * un
-        block[ARM_J, e] = rj - 0.5 * un
         block[SLIP_EACH, e] = 0.5 * slip
-        block[WORK_EACH, e] = work_each
 
 
 @numba.njit(inline="always", cache=True)
@@ -263,26 +331,9 @@ def _scatter(block, n, listed, owner, other, penetration, shear, last_normal, el
         j = np.uint64(other[q])
         penetration[q] = block[OVERLAP, e]
         largest = max(largest, block[OVERLAP_RATIO, e])
-        shear[q, 0] = block[SHEAR_X, e]
-        shear[q, 1] = block[SHEAR_Y, e]
-        shear[q, 2] = block[SHEAR_Z, e]
-        last_normal[q, 0] = block[NORMAL_X, e]
-        last_normal[q, 1] = block[NORMAL_Y, e]
-        last_normal[q, 2] = block[NORMAL_Z, e]
         if store_energy:
             elastic[q] = block[ENERGY, e]
-        fx = block[FORCE_ON_I_X, e]
-        fy = block[FORCE_ON_I_Y, e]
-        fz = block[FORCE_ON_I_Z, e]
-        cx = block[CROSS_X, e]
-        cy = block[CROSS_Y, e]
-        cz = block[CROSS_Z, e]
-        arm_i = block[ARM_I, e]
-        arm_j = block[ARM_J, e]
-        slip_each = block[SLIP_EACH, e]
-        work_each = block[WORK_EACH, e]
-        add_to_row(out, i, fx, fy, fz, arm_i * cx, arm_i * cy, arm_i * cz, slip_each, work_each)
-        add_to_row(out, j, -fx, -fy, -fz, arm_j * cx, arm_j * cy, arm_j * cz, slip_each, work_each)
+        scatter_interaction(block, e, q, i, j, shear, last_normal, out, block[SLIP_EACH, e], False, 0.0, 0.0, 0.0)
     return largest
 
 

@@ -13,27 +13,41 @@ import numba
 import numpy as np
 
 from vppsim.engine.numba.compile import compile_variant
-from vppsim.engine.numba.kernels.contacts import add_to_row
-from vppsim.engine.numba.laws import rotate_shear, shear_kinematics_work, tangential_velocity
+from vppsim.engine.numba.kernels.contacts import (
+    FORCE_ON_FIRST_X,
+    OLD_NORMAL_X,
+    OLD_NORMAL_Y,
+    OLD_NORMAL_Z,
+    SHARED_ROWS,
+    SHEAR_X,
+    SHEAR_Y,
+    SHEAR_Z,
+    gather_motion,
+    load_rows,
+    rotated_shear_and_slip_velocity,
+    scatter_interaction,
+    store_interaction,
+    store_rows,
+)
+from vppsim.engine.numba.laws import rotate_shear, shear_kinematics_work
 
 
 #: Links per block of the link kernel (gathered, computed and scattered in turn, as the pair kernel's blocks).
 LINK_BLOCK = 64
 
-# Rows of a block: the gathered inputs, then the law's results for the scatter loop.
+# Rows of a block: the rows it shares with the pair blocks (kernels/contacts.py: relative motion, shear history, the
+# law's results), then a link's own inputs and results.
 (
-    BRANCH_X, BRANCH_Y, BRANCH_Z, RADIUS_A, RADIUS_B, REST_LENGTH,
-    VELOCITY_X, VELOCITY_Y, VELOCITY_Z, SPIN_SUM_X, SPIN_SUM_Y, SPIN_SUM_Z, SPIN_ARM_X, SPIN_ARM_Y, SPIN_ARM_Z,
-    SPIN_DIFF_X, SPIN_DIFF_Y, SPIN_DIFF_Z, HISTORY_X, HISTORY_Y, HISTORY_Z, MOMENT_X, MOMENT_Y, MOMENT_Z,
-    OLD_NORMAL_X, OLD_NORMAL_Y, OLD_NORMAL_Z,
-    NORMAL_X, NORMAL_Y, NORMAL_Z, SHEAR_X, SHEAR_Y, SHEAR_Z, FORCE_X, FORCE_Y, FORCE_Z,
-    CROSS_X, CROSS_Y, CROSS_Z, ARM_A, ARM_B, STIFFNESS, OVERLAP, WORK_EACH,
-) = range(44)
-BLOCK_ROWS = 44
+    BRANCH_X, BRANCH_Y, BRANCH_Z, RADIUS_A, RADIUS_B, REST_LENGTH, SPIN_DIFF_X, SPIN_DIFF_Y, SPIN_DIFF_Z,
+    MOMENT_X, MOMENT_Y, MOMENT_Z, STIFFNESS, OVERLAP,
+) = range(SHARED_ROWS, SHARED_ROWS + 14)
+BLOCK_ROWS = SHARED_ROWS + 14
 
 
 @numba.njit(inline="always", cache=True)
-def _gather_links(bending, position, velocity, spin, radius, first, second, rest, shear, moment, last_normal, lo, n, block):
+def _gather_links(
+    bending, position, velocity, spin, radius, first, second, rest, shear, moment, last_normal, lo, n, block
+):
     """Load links ``lo:lo+n``'s geometry, relative motion and history into ``block``'s input rows."""
     for e in range(n):
         q = lo + e
@@ -49,35 +63,12 @@ def _gather_links(bending, position, velocity, spin, radius, first, second, rest
         block[RADIUS_A, e] = ra
         block[RADIUS_B, e] = rb
         block[REST_LENGTH, e] = rest[q]
-        # each body's velocity and spin loaded once (laws.relative_motion's sums and differences)
-        wax = spin[a, 0]
-        way = spin[a, 1]
-        waz = spin[a, 2]
-        wbx = spin[b, 0]
-        wby = spin[b, 1]
-        wbz = spin[b, 2]
-        block[VELOCITY_X, e] = velocity[b, 0] - velocity[a, 0]
-        block[VELOCITY_Y, e] = velocity[b, 1] - velocity[a, 1]
-        block[VELOCITY_Z, e] = velocity[b, 2] - velocity[a, 2]
-        block[SPIN_SUM_X, e] = wax + wbx
-        block[SPIN_SUM_Y, e] = way + wby
-        block[SPIN_SUM_Z, e] = waz + wbz
-        block[SPIN_ARM_X, e] = ra * wax + rb * wbx
-        block[SPIN_ARM_Y, e] = ra * way + rb * wby
-        block[SPIN_ARM_Z, e] = ra * waz + rb * wbz
-        block[HISTORY_X, e] = shear[q, 0]
-        block[HISTORY_Y, e] = shear[q, 1]
-        block[HISTORY_Z, e] = shear[q, 2]
-        block[OLD_NORMAL_X, e] = last_normal[q, 0]
-        block[OLD_NORMAL_Y, e] = last_normal[q, 1]
-        block[OLD_NORMAL_Z, e] = last_normal[q, 2]
+        dwx, dwy, dwz = gather_motion(block, e, velocity, spin, a, b, ra, rb, shear, last_normal, q)
         if bending:
-            block[SPIN_DIFF_X, e] = wbx - wax
-            block[SPIN_DIFF_Y, e] = wby - way
-            block[SPIN_DIFF_Z, e] = wbz - waz
-            block[MOMENT_X, e] = moment[q, 0]
-            block[MOMENT_Y, e] = moment[q, 1]
-            block[MOMENT_Z, e] = moment[q, 2]
+            block[SPIN_DIFF_X, e] = dwx
+            block[SPIN_DIFF_Y, e] = dwy
+            block[SPIN_DIFF_Z, e] = dwz
+            load_rows(block, MOMENT_X, e, moment, q)
 
 
 @numba.njit(inline="always", cache=True)
@@ -106,49 +97,22 @@ def _link_law(bending, block, n, dt, kn_tension, kn_compression, ks, kr):
             ox = nx
             oy = ny
             oz = nz
-        dvx = block[VELOCITY_X, e]
-        dvy = block[VELOCITY_Y, e]
-        dvz = block[VELOCITY_Z, e]
-        sx = block[SPIN_SUM_X, e]
-        sy = block[SPIN_SUM_Y, e]
-        sz = block[SPIN_SUM_Z, e]
-        twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
-        fsx, fsy, fsz = rotate_shear(
-            block[HISTORY_X, e], block[HISTORY_Y, e], block[HISTORY_Z, e], ox, oy, oz, nx, ny, nz, twist
+        rotated_x, rotated_y, rotated_z, tx, ty, tz, dvx, dvy, dvz, sx, sy, sz, twist = rotated_shear_and_slip_velocity(
+            block, e, ox, oy, oz, nx, ny, nz, alpha, dt
         )
-        # Yade's avoidGranularRatcheting, as for contacts: translation scaled by (R1+R2)/(R1+R2-u_n) = (R1+R2)/d
-        tx, ty, tz = tangential_velocity(
-            dvx, dvy, dvz, block[SPIN_ARM_X, e], block[SPIN_ARM_Y, e], block[SPIN_ARM_Z, e], nx, ny, nz, alpha
-        )
-        rotated_x = fsx
-        rotated_y = fsy
-        rotated_z = fsz
-        fsx -= ks * tx * dt
-        fsy -= ks * ty * dt
-        fsz -= ks * tz * dt
+        fsx = rotated_x - ks * tx * dt
+        fsy = rotated_y - ks * ty * dt
+        fsz = rotated_z - ks * tz * dt
         # the contact point sits half the geometric overlap inside each radius (outside for a stretched link)
         geometric_overlap = ra + rb - dist
-        block[WORK_EACH, e] = 0.5 * shear_kinematics_work(
+        work_each = 0.5 * shear_kinematics_work(
             alpha, geometric_overlap, dvx, dvy, dvz, sx, sy, sz, nx, ny, nz,
             rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
         )
-        fx = -(normal_force * nx + fsx)
-        fy = -(normal_force * ny + fsy)
-        fz = -(normal_force * nz + fsz)
-        block[NORMAL_X, e] = nx
-        block[NORMAL_Y, e] = ny
-        block[NORMAL_Z, e] = nz
-        block[SHEAR_X, e] = fsx
-        block[SHEAR_Y, e] = fsy
-        block[SHEAR_Z, e] = fsz
-        block[FORCE_X, e] = fx
-        block[FORCE_Y, e] = fy
-        block[FORCE_Z, e] = fz
-        block[CROSS_X, e] = ny * fz - nz * fy
-        block[CROSS_Y, e] = nz * fx - nx * fz
-        block[CROSS_Z, e] = nx * fy - ny * fx
-        block[ARM_A, e] = ra - 0.5 * geometric_overlap
-        block[ARM_B, e] = rb - 0.5 * geometric_overlap
+        store_interaction(
+            block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, ra - 0.5 * geometric_overlap,
+            rb - 0.5 * geometric_overlap, work_each,
+        )
         block[STIFFNESS, e] = kn
         block[OVERLAP, e] = un
         if bending:
@@ -214,24 +178,6 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                     q = lo + e
                     a = np.uint64(first[q])
                     b = np.uint64(second[q])
-                    fsx = block[SHEAR_X, e]
-                    fsy = block[SHEAR_Y, e]
-                    fsz = block[SHEAR_Z, e]
-                    shear[q, 0] = fsx
-                    shear[q, 1] = fsy
-                    shear[q, 2] = fsz
-                    last_normal[q, 0] = block[NORMAL_X, e]
-                    last_normal[q, 1] = block[NORMAL_Y, e]
-                    last_normal[q, 2] = block[NORMAL_Z, e]
-                    fx = block[FORCE_X, e]
-                    fy = block[FORCE_Y, e]
-                    fz = block[FORCE_Z, e]
-                    cx = block[CROSS_X, e]
-                    cy = block[CROSS_Y, e]
-                    cz = block[CROSS_Z, e]
-                    arm_a = block[ARM_A, e]
-                    arm_b = block[ARM_B, e]
-                    work_each = block[WORK_EACH, e]
                     mx = 0.0
                     my = 0.0
                     mz = 0.0
@@ -239,17 +185,15 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
                         mx = block[MOMENT_X, e]
                         my = block[MOMENT_Y, e]
                         mz = block[MOMENT_Z, e]
-                        moment[q, 0] = mx
-                        moment[q, 1] = my
-                        moment[q, 2] = mz
-                    add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz, 0.0, work_each)
-                    add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, 0.0, work_each)
+                        store_rows(moment, q, block, MOMENT_X, e)
+                    scatter_interaction(block, e, q, a, b, shear, last_normal, out, 0.0, True, mx, my, mz)
                     if store_outputs:
-                        force_out[q, 0] = fx
-                        force_out[q, 1] = fy
-                        force_out[q, 2] = fz
+                        store_rows(force_out, q, block, FORCE_ON_FIRST_X, e)
                         kn = block[STIFFNESS, e]
                         un = block[OVERLAP, e]
+                        fsx = block[SHEAR_X, e]
+                        fsy = block[SHEAR_Y, e]
+                        fsz = block[SHEAR_Z, e]
                         energy = 0.5 * kn * un * un + half_compliance * (fsx * fsx + fsy * fsy + fsz * fsz)
                         if FOIL_BENDING:
                             energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
