@@ -1,7 +1,9 @@
-"""Worker preparation: cache slots held by live processes only, thread budgets, workers that die with the driver."""
+"""Worker preparation: cache slots held by live processes only and seeded from the warm cache, thread budgets,
+workers that die with the driver."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -47,6 +49,40 @@ def test_live_processes_hold_distinct_slots_and_a_dead_ones_slot_is_reused(tmp_p
         for process in (first, second):
             process.kill()
             process.wait()
+
+
+_COMPILE_ONE_KERNEL = """
+import json, sys
+if len(sys.argv) > 1:
+    from vppsim.sweep.workers import claim_cache_slot, use_numba_settings
+    use_numba_settings(1, claim_cache_slot(sys.argv[1]))
+import numpy as np
+from vppsim.engine.numba.neighbours import _counting_sort
+_counting_sort(np.array([2, 0, 1, 2]), 3)
+stats = _counting_sort.stats
+print(json.dumps({"hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}))
+"""
+
+
+def _engine_kernel_run(numba_cache: Path, *cache_root: Path) -> dict[str, int]:
+    """Load or compile one engine kernel in a new process whose ``NUMBA_CACHE_DIR`` is ``numba_cache``, as a sweep
+    worker with a slot under ``cache_root`` when given; its dispatcher's cache hits and misses."""
+    output = subprocess.run(
+        [sys.executable, "-c", _COMPILE_ONE_KERNEL, *map(str, cache_root)], capture_output=True, text=True, check=True,
+        env=dict(os.environ, NUMBA_CACHE_DIR=str(numba_cache)),
+    ).stdout
+    return json.loads(output.splitlines()[-1])
+
+
+def test_a_fresh_slot_is_seeded_from_the_warm_cache_and_its_worker_loads_instead_of_compiling(tmp_path):
+    warm, cold, root = tmp_path / "warm", tmp_path / "cold", tmp_path / "slots"
+    assert _engine_kernel_run(warm)["misses"] == 1, "the process without a slot compiles into its own cache"
+    assert _engine_kernel_run(warm, root) == {"hits": 1, "misses": 0}, "a worker of a fresh slot loads the kernel"
+    warm_files = {path.relative_to(warm): path.read_bytes() for path in warm.rglob("*.nb[ic]")}
+    assert warm_files and all((root / "slot-0" / name).read_bytes() == data for name, data in warm_files.items())
+    # the slot, now warm, keeps its own entries; a worker whose cache is cold (nothing to seed from) compiles
+    assert _engine_kernel_run(cold, root) == {"hits": 1, "misses": 0}
+    assert _engine_kernel_run(cold, tmp_path / "other slots")["misses"] == 1
 
 
 @pytest.mark.parametrize(("workers", "cores", "expected"), [(1, 16, 16), (2, 16, 8), (3, 16, 5), (4, 2, 1), (0, 4, 4)])

@@ -12,6 +12,14 @@ them. The cache root is ``$VPPSIM_WORKER_CACHE`` or ``$XDG_CACHE_HOME/vppsim/num
 it needs no driver-side compile, works unchanged on remote Dask workers, and a kernel specialisation the
 warm-up missed could not reintroduce the race.
 
+A fresh slot is *seeded* before the worker imports the engine: for each folder of engine sources it gets a copy
+of the Numba cache files of the warmest cache this machine already has for that folder — the one the process
+would use without a slot (``$NUMBA_CACHE_DIR``, else the in-tree ``__pycache__``) or another slot. Numba checks
+every copied entry as it checks its own (its version, the source file's stamp, the machine), and compiles what
+is missing or stale, so a copy can only save work. A cold compile of the engine is about a minute of one core
+(the tiny study's three stages: 64 s against 13 s warm, on the 2-core development machine), which every fresh
+slot paid before: a sweep's workers, a Dask worker, each test session's slots.
+
 Threads. A worker process gets ``NUMBA_NUM_THREADS`` = its thread budget, so that workers x threads <= cores
 on each machine; a study with ``numerics.threads = 0`` ("all cores") then uses the budget, and its spec (and
 run-id) stays the same whatever the number of workers.
@@ -24,6 +32,7 @@ import ctypes.util
 import fcntl
 import itertools
 import os
+import shutil
 import signal
 import sys
 from pathlib import Path
@@ -78,9 +87,55 @@ def claim_cache_slot(cache_root: Path | str) -> Path:
             continue
         slot = cache_root / f"slot-{index}"
         slot.mkdir(exist_ok=True)
+        seed_cache_slot(slot, cache_root)
         _claimed_slot = (slot, lock_file)
         return slot
     raise AssertionError("itertools.count() does not end")
+
+
+#: The engine's source folders (every Numba-compiled function lives below vppsim/engine).
+_ENGINE = Path(__file__).resolve().parents[1] / "engine"
+
+#: Numba's cache files: the index of a source file's entries and the compiled entries.
+_CACHE_PATTERNS = ("*.nbi", "*.nbc")
+
+
+def _cache_files(directory: Path) -> list[Path]:
+    return [path for pattern in _CACHE_PATTERNS for path in directory.glob(pattern)] if directory.is_dir() else []
+
+
+def seed_cache_slot(slot: Path, cache_root: Path) -> int:
+    """Copy into the fresh ``slot`` (its folders without an index) the Numba cache files of the warmest cache of
+    each engine source folder: the one this process would use without a slot (``$NUMBA_CACHE_DIR``, else the
+    in-tree ``__pycache__``) or another slot under ``cache_root``, whichever holds the most indexes. Each file is
+    written under a temporary name and renamed (Numba writes its own files so too; a reader never sees half a
+    file). Returns the number of files copied."""
+    from numba.core.caching import UserProvidedCacheLocator
+
+    user_cache = os.environ.get("NUMBA_CACHE_DIR")
+    siblings = [path for path in sorted(cache_root.glob("slot-*")) if path.is_dir() and path != slot]
+    copied = 0
+    for folder in sorted({path.parent for path in _ENGINE.rglob("*.py")}):
+        subpath = UserProvidedCacheLocator.get_suitable_cache_subpath(str(folder / "__init__.py"))
+        target = slot / subpath
+        if any(target.glob("*.nbi")):
+            continue
+        candidates = [Path(user_cache) / subpath] if user_cache else [folder / "__pycache__"]
+        candidates += [sibling / subpath for sibling in siblings]
+        source = max(candidates, key=lambda directory: len(list(directory.glob("*.nbi"))))
+        files = sorted(_cache_files(source), key=lambda path: path.suffix == ".nbi")  # an index after its entries
+        if not any(path.suffix == ".nbi" for path in files):
+            continue
+        target.mkdir(parents=True, exist_ok=True)
+        for path in files:
+            temporary = target / f"{path.name}.seed.{os.getpid()}"
+            try:
+                shutil.copyfile(path, temporary)
+            except FileNotFoundError:
+                continue  # its owner replaced it meanwhile; Numba compiles what the copy lacks
+            os.replace(temporary, target / path.name)
+            copied += 1
+    return copied
 
 
 def use_numba_settings(threads: int, cache_directory: Path) -> None:
