@@ -96,25 +96,17 @@ def claim_cache_slot(cache_root: Path | str) -> Path:
 #: The engine's source folders (every Numba-compiled function lives below vppsim/engine).
 _ENGINE = Path(__file__).resolve().parents[1] / "engine"
 
-#: Numba's cache files: the index of a source file's entries and the compiled entries.
-_CACHE_PATTERNS = ("*.nbi", "*.nbc")
 
-
-def _cache_files(directory: Path) -> list[Path]:
-    return [path for pattern in _CACHE_PATTERNS for path in directory.glob(pattern)] if directory.is_dir() else []
-
-
-def seed_cache_slot(slot: Path, cache_root: Path) -> int:
+def seed_cache_slot(slot: Path, cache_root: Path) -> None:
     """Copy into the fresh ``slot`` (its folders without an index) the Numba cache files of the warmest cache of
     each engine source folder: the one this process would use without a slot (``$NUMBA_CACHE_DIR``, else the
     in-tree ``__pycache__``) or another slot under ``cache_root``, whichever holds the most indexes. Each file is
     written under a temporary name and renamed (Numba writes its own files so too; a reader never sees half a
-    file). Returns the number of files copied."""
+    file)."""
     from numba.core.caching import UserProvidedCacheLocator
 
     user_cache = os.environ.get("NUMBA_CACHE_DIR")
     siblings = [path for path in sorted(cache_root.glob("slot-*")) if path.is_dir() and path != slot]
-    copied = 0
     for folder in sorted({path.parent for path in _ENGINE.rglob("*.py")}):
         subpath = UserProvidedCacheLocator.get_suitable_cache_subpath(str(folder / "__init__.py"))
         target = slot / subpath
@@ -123,7 +115,7 @@ def seed_cache_slot(slot: Path, cache_root: Path) -> int:
         candidates = [Path(user_cache) / subpath] if user_cache else [folder / "__pycache__"]
         candidates += [sibling / subpath for sibling in siblings]
         source = max(candidates, key=lambda directory: len(list(directory.glob("*.nbi"))))
-        files = sorted(_cache_files(source), key=lambda path: path.suffix == ".nbi")  # an index after its entries
+        files = [path for pattern in ("*.nbc", "*.nbi") for path in source.glob(pattern)]  # an index after its entries
         if not any(path.suffix == ".nbi" for path in files):
             continue
         target.mkdir(parents=True, exist_ok=True)
@@ -134,8 +126,6 @@ def seed_cache_slot(slot: Path, cache_root: Path) -> int:
             except FileNotFoundError:
                 continue  # its owner replaced it meanwhile; Numba compiles what the copy lacks
             os.replace(temporary, target / path.name)
-            copied += 1
-    return copied
 
 
 def use_numba_settings(threads: int, cache_directory: Path) -> None:
