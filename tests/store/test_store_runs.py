@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from vppsim.engine.driver import _write_checkpoint
 from vppsim.store.catalog import find_run_directories, find_run_files, read_run, scan_runs, spec_differences
 from vppsim.store.dataset import result_to_dataset
 from vppsim.store.runs import (
@@ -167,6 +168,23 @@ def test_a_live_run_is_not_taken_over_but_a_stale_one_is(synthetic, tmp_path):
     old = time.time() - 3600
     os.utime(heartbeat, (old, old))
     assert create_writer(tmp_path, stale_after=60).directory == heartbeat.parent
+
+
+@pytest.mark.parametrize("restart", [False, True], ids=["resumed", "restarted"])
+def test_a_rerun_removes_the_temporary_file_a_killed_writer_left(synthetic, tmp_path, restart):
+    """A writer killed inside an atomic write (here: of its heartbeat) leaves the temporary file; the rerun that
+    takes the stale run over, resuming it from its checkpoint or starting again, removes it."""
+    writer = create_writer(tmp_path)
+    writer.checkpoint(synthetic.truncated(synthetic.synthetic_run_result(), 300))
+    _write_checkpoint(str(writer.restart_directory), lambda directory: None)
+    left_behind = writer.directory / f".{HEARTBEAT_FILE}.killed.tmp"
+    left_behind.write_text("half a heartbeat")
+    old = time.time() - 3600
+    os.utime(writer.directory / HEARTBEAT_FILE, (old, old))
+    rerun = create_writer(tmp_path, stale_after=60, restart=restart)
+    assert (rerun.resumed_checkpoint is None) is restart
+    assert not left_behind.exists()
+    assert rerun.run_path.exists() is not restart  # a resumed run keeps its partial run.nc
 
 
 def test_catalog_finds_runs_and_their_differing_parameters(synthetic, tmp_path):

@@ -342,6 +342,7 @@ class RunWriter:
             checkpoint = latest_checkpoint(str(writer.restart_directory))
             if checkpoint is not None and not (force or restart) and state in (RunState.STALE, RunState.FAILED):
                 writer.resumed_checkpoint = Path(checkpoint)
+                writer._remove_temporaries()
             else:
                 writer._reset(state)
         directory.mkdir(parents=True, exist_ok=True)
@@ -360,10 +361,15 @@ class RunWriter:
         for name in (DONE_MARKER, RUN_FILE, SNAPSHOT_FILE, STATUS_FILE, HEARTBEAT_FILE):
             (self.directory / name).unlink(missing_ok=True)
         shutil.rmtree(self.restart_directory, ignore_errors=True)
-        # A process killed in the middle of an atomic write leaves its temporary file behind.
+        self._remove_temporaries()
+        self.log(f"previous attempt ({previous.value}) discarded; starting again")
+
+    def _remove_temporaries(self) -> None:
+        """Remove the temporary files of a previous attempt's writer: a process killed in the middle of an atomic
+        write (run.nc, the status, the heartbeat) leaves its temporary file behind. Called only once that writer is
+        known to be gone (a stale or failed run, or one taken over)."""
         for temporary in self.directory.glob(".*.tmp"):
             temporary.unlink(missing_ok=True)
-        self.log(f"previous attempt ({previous.value}) discarded; starting again")
 
     def log(self, message: str) -> None:
         """Append one timestamped line to run.log."""
