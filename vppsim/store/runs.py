@@ -366,8 +366,8 @@ class RunWriter:
 
     def _remove_temporaries(self) -> None:
         """Remove the temporary files of a previous attempt's writer: a process killed in the middle of an atomic
-        write (run.nc, the status, the heartbeat) leaves its temporary file behind. Called only once that writer is
-        known to be gone (a stale or failed run, or one taken over)."""
+        write (run.nc, the status, the heartbeat) leaves its temporary file behind. Called when a rerun takes the
+        directory over: a stale or failed run, or with ``force`` a running one."""
         for temporary in self.directory.glob(".*.tmp"):
             temporary.unlink(missing_ok=True)
 
