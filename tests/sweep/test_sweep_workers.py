@@ -53,23 +53,27 @@ def test_live_processes_hold_distinct_slots_and_a_dead_ones_slot_is_reused(tmp_p
 
 _COMPILE_ONE_KERNEL = """
 import json, sys
-if len(sys.argv) > 1:
+if sys.argv[2]:
     from vppsim.sweep.workers import claim_cache_slot, use_numba_settings
-    use_numba_settings(1, claim_cache_slot(sys.argv[1]))
+    use_numba_settings(1, claim_cache_slot(sys.argv[2]))
 import numpy as np
-from vppsim.engine.numba.neighbours import _counting_sort
-_counting_sort(np.array([2, 0, 1, 2]), 3)
-stats = _counting_sort.stats
+from vppsim.engine.numba import neighbours
+kernel = getattr(neighbours, sys.argv[1])
+if sys.argv[1] == "_counting_sort":
+    kernel(np.array([2, 0, 1, 2]), 3)
+else:
+    kernel(np.zeros((3, 3)), 1.0, 27)
+stats = kernel.stats
 print(json.dumps({"hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}))
 """
 
 
-def _engine_kernel_run(numba_cache: Path, *cache_root: Path) -> dict[str, int]:
-    """Load or compile one engine kernel in a new process whose ``NUMBA_CACHE_DIR`` is ``numba_cache``, as a sweep
-    worker with a slot under ``cache_root`` when given; its dispatcher's cache hits and misses."""
+def _engine_kernel_run(numba_cache: Path, cache_root: Path | None = None, kernel: str = "_counting_sort") -> dict:
+    """Load or compile the engine kernel ``kernel`` (of neighbours.py) in a new process whose ``NUMBA_CACHE_DIR``
+    is ``numba_cache``, as a sweep worker with a slot under ``cache_root`` when given; its cache hits and misses."""
     output = subprocess.run(
-        [sys.executable, "-c", _COMPILE_ONE_KERNEL, *map(str, cache_root)], capture_output=True, text=True, check=True,
-        env=dict(os.environ, NUMBA_CACHE_DIR=str(numba_cache)),
+        [sys.executable, "-c", _COMPILE_ONE_KERNEL, kernel, str(cache_root or "")], capture_output=True, text=True,
+        check=True, env=dict(os.environ, NUMBA_CACHE_DIR=str(numba_cache)),
     ).stdout
     return json.loads(output.splitlines()[-1])
 
@@ -83,6 +87,16 @@ def test_a_fresh_slot_is_seeded_from_the_warm_cache_and_its_worker_loads_instead
     # the slot, now warm, keeps its own entries; a worker whose cache is cold (nothing to seed from) compiles
     assert _engine_kernel_run(cold, root) == {"hits": 1, "misses": 0}
     assert _engine_kernel_run(cold, tmp_path / "other slots")["misses"] == 1
+
+
+def test_a_slot_that_holds_other_entries_still_gets_the_ones_it_lacks(tmp_path):
+    """As after an engine update (the kernels' names carry the sources' digest): the slot has entries in the
+    folder, but not the warm cache's newer one."""
+    warm, cold, root = tmp_path / "warm", tmp_path / "cold", tmp_path / "slots"
+    assert _engine_kernel_run(cold, root)["misses"] == 1  # slot-0 compiles one kernel of the folder itself
+    assert _engine_kernel_run(warm, kernel="_cell_grid")["misses"] == 1
+    assert _engine_kernel_run(warm, root, kernel="_cell_grid") == {"hits": 1, "misses": 0}
+    assert _engine_kernel_run(warm, root) == {"hits": 1, "misses": 0}, "the slot's own entry is kept"
 
 
 @pytest.mark.parametrize(("workers", "cores", "expected"), [(1, 16, 16), (2, 16, 8), (3, 16, 5), (4, 2, 1), (0, 4, 4)])

@@ -12,13 +12,13 @@ them. The cache root is ``$VPPSIM_WORKER_CACHE`` or ``$XDG_CACHE_HOME/vppsim/num
 it needs no driver-side compile, works unchanged on remote Dask workers, and a kernel specialisation the
 warm-up missed could not reintroduce the race.
 
-A fresh slot is *seeded* before the worker imports the engine: for each folder of engine sources it gets a copy
-of the Numba cache files of the warmest cache this machine already has for that folder — the one the process
-would use without a slot (``$NUMBA_CACHE_DIR``, else the in-tree ``__pycache__``) or another slot. Numba checks
-every copied entry as it checks its own (its version, the source file's stamp, the machine), and compiles what
-is missing or stale, so a copy can only save work. A cold compile of the engine is about a minute of one core
-(the tiny study's three stages: 64 s against 13 s warm, on the 2-core development machine), which every fresh
-slot paid before: a sweep's workers, a Dask worker, each test session's slots.
+A slot is *seeded* when claimed, before the worker imports the engine: for each folder of engine sources it gets
+the Numba cache entries it lacks (or holds older) from the warmest cache this machine already has for that folder
+— the one the process would use without a slot (``$NUMBA_CACHE_DIR``, else the in-tree ``__pycache__``) or
+another slot. Numba checks every copied entry as it checks its own (its version, the source file's stamp, the
+machine), and compiles what is missing or stale, so a copy can only save work. A cold compile of the engine is
+about a minute of one core (the tiny study's three stages: 64 s against 13 s warm, on the 2-core development
+machine), which every fresh slot paid before: a sweep's workers, a Dask worker, each test session's slots.
 
 Threads. A worker process gets ``NUMBA_NUM_THREADS`` = its thread budget, so that workers x threads <= cores
 on each machine; a study with ``numerics.threads = 0`` ("all cores") then uses the budget, and its spec (and
@@ -30,6 +30,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import fcntl
+import glob
 import itertools
 import os
 import shutil
@@ -98,34 +99,38 @@ _ENGINE = Path(__file__).resolve().parents[1] / "engine"
 
 
 def seed_cache_slot(slot: Path, cache_root: Path) -> None:
-    """Copy into the fresh ``slot`` (its folders without an index) the Numba cache files of the warmest cache of
-    each engine source folder: the one this process would use without a slot (``$NUMBA_CACHE_DIR``, else the
-    in-tree ``__pycache__``) or another slot under ``cache_root``, whichever holds the most indexes. Each file is
-    written under a temporary name and renamed (Numba writes its own files so too; a reader never sees half a
-    file)."""
+    """Copy into ``slot`` the Numba cache entries it lacks, or holds older, from the warmest cache of each engine
+    source folder: the one this process would use without a slot (``$NUMBA_CACHE_DIR``, else the in-tree
+    ``__pycache__``) or another slot under ``cache_root``, whichever holds the most indexes.
+
+    An entry is one index file (a function's cached overloads) with its data files, copied whole, data first: an
+    index never points at another index's data. So a slot left from an older engine (whose kernels carry the old
+    source digest in their names) is seeded again after an update. Each file is written under a temporary name
+    and renamed, as Numba writes its own; the slot is this process's alone."""
     from numba.core.caching import UserProvidedCacheLocator
 
     user_cache = os.environ.get("NUMBA_CACHE_DIR")
     siblings = [path for path in sorted(cache_root.glob("slot-*")) if path.is_dir() and path != slot]
     for folder in sorted({path.parent for path in _ENGINE.rglob("*.py")}):
         subpath = UserProvidedCacheLocator.get_suitable_cache_subpath(str(folder / "__init__.py"))
-        target = slot / subpath
-        if any(target.glob("*.nbi")):
-            continue
         candidates = [Path(user_cache) / subpath] if user_cache else [folder / "__pycache__"]
         candidates += [sibling / subpath for sibling in siblings]
         source = max(candidates, key=lambda directory: len(list(directory.glob("*.nbi"))))
-        files = [path for pattern in ("*.nbc", "*.nbi") for path in source.glob(pattern)]  # an index after its entries
-        if not any(path.suffix == ".nbi" for path in files):
-            continue
-        target.mkdir(parents=True, exist_ok=True)
-        for path in files:
-            temporary = target / f"{path.name}.seed.{os.getpid()}"
+        target = slot / subpath
+        for index in source.glob("*.nbi"):
+            mine = target / index.name
             try:
-                shutil.copyfile(path, temporary)
+                if mine.exists() and mine.stat().st_mtime >= index.stat().st_mtime:
+                    continue
+                entry = [*source.glob(f"{glob.escape(index.stem)}.*.nbc"), index]
+                target.mkdir(parents=True, exist_ok=True)
+                mine.unlink(missing_ok=True)  # until the new index lands, none points at the data being replaced
+                for path in entry:
+                    temporary = target / f"{path.name}.seed.{os.getpid()}"
+                    shutil.copy2(path, temporary)  # keeps the time stamp the test above compares
+                    os.replace(temporary, target / path.name)
             except FileNotFoundError:
-                continue  # its owner replaced it meanwhile; Numba compiles what the copy lacks
-            os.replace(temporary, target / path.name)
+                pass  # its owner replaced it meanwhile; Numba compiles what the copy lacks
 
 
 def use_numba_settings(threads: int, cache_directory: Path) -> None:
