@@ -276,7 +276,15 @@ class NumericsSpec(_Section):
     neighbour_skin: float = Field(
         0.2, gt=0, le=2, description="Verlet skin as a fraction of the smallest radius."
     )
-    threads: int = Field(0, ge=0, description="Engine threads (0 = all cores).")
+    threads: int = Field(
+        0,
+        ge=0,
+        description=(
+            "Engine threads (0 = all cores). Runs started side by side on the same cores should share them out "
+            "(threads adding up to the cores, as vppsim sweep does) or run with OMP_WAIT_POLICY=passive: two runs "
+            "of all cores each on a 2-core machine ran 4x slower each (README, Still open)."
+        ),
+    )
     seed: int = Field(1, ge=0, description="Seed of the granule placement.")
     max_overlap_ratio: float = Field(
         0.25,
