@@ -22,6 +22,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
@@ -249,3 +250,20 @@ def test_stage_numerics_scale_the_inertia_not_the_weight_and_book_the_kinetic_en
     assert sim.ledger().gravity_work == pytest.approx(scene.masses[0] * 9.81 * drop, rel=1e-12)
     offset = scene.masses[0] * 9.81 * abs(float(sim.bodies.velocity[0, 2])) * sim.time_step
     assert abs(sim.ledger().energy_residual) < offset < 1e-2 * sim.ledger().kinetic_energy
+
+
+def test_a_serial_simulation_of_two_threads_builds_on_one_and_gives_the_one_thread_run(scenes):
+    """Below the parallel threshold a simulation given two threads runs serial kernels, and its neighbour builds
+    (parallel passes) run on one thread too: a second OpenMP thread woken for every build spins on after it, and two
+    such runs side by side on two cores took four times as long. Its numbers are those of the one-thread run."""
+    scene = small_box(scenes)
+    one_thread = run(scenes, scene)
+    two_threads = scenes.simulation(scene, time_step(scenes), local_damping=0.3, max_overlap_ratio=0.3, threads=2)
+    assert not two_threads.parallel
+    two_threads.contacts_seen = 0
+    for _ in range(STEPS // 100):
+        two_threads.advance(100)
+        assert numba.get_num_threads() == 1
+        two_threads.contacts_seen += two_threads.contact_count()
+    assert two_threads.neighbour_builds == one_thread.neighbour_builds > 1
+    assert_same_run(one_thread, two_threads)
