@@ -281,8 +281,9 @@ class NumericsSpec(_Section):
         ge=0,
         description=(
             "Engine threads (0 = all cores). Runs started side by side on the same cores should share them out "
-            "(threads adding up to the cores, as vppsim sweep does) or run with OMP_WAIT_POLICY=passive: two runs "
-            "of all cores each on a 2-core machine ran 4x slower each (README, Still open)."
+            "(threads adding up to the cores, as vppsim sweep does) or run with OMP_WAIT_POLICY=passive: two "
+            "10 000-granule runs of all cores each, side by side on a 2-core machine, ran 4x slower each (README, "
+            "Still open). On the Numba engine a scene below backend.options.parallel_threshold runs on one thread."
         ),
     )
     seed: int = Field(1, ge=0, description="Seed of the granule placement.")
