@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -241,15 +243,29 @@ class CaseRun:
 
 @dataclasses.dataclass
 class Member:
-    """One member of a case: the run with the case's step and its half-step twin, forked after one fill."""
+    """One member of a case: the run with the case's step and its half-step twin, forked after one fill.
+
+    A member the half-step test judges (``judged``: its case's ensemble has 3 or more) runs its twin with the run.
+    Another runs its twin only when a test asks for :attr:`twin` (the residual test, where the run's residual
+    exceeds its bound): the twin is two thirds of a member's cost, and its bounds, at half the step, are those
+    of an easier run."""
 
     label: str
     run: CaseRun
-    twin: CaseRun
+    judged: bool
+    _twin: CaseRun | Callable[[], CaseRun]
 
     @property
-    def runs(self) -> tuple[CaseRun, CaseRun]:
-        return self.run, self.twin
+    def twin(self) -> CaseRun:
+        """The half-step twin, run now if it was deferred."""
+        if not isinstance(self._twin, CaseRun):
+            self._twin = self._twin()
+        return self._twin
+
+    @property
+    def runs(self) -> tuple[CaseRun, ...]:
+        """The runs the bound tests check: the run and, for a judged member, its twin."""
+        return (self.run, self.twin) if self.judged else (self.run,)
 
 
 def _dataset(result: RunResult, spec: StudySpec) -> xr.Dataset:
@@ -340,8 +356,9 @@ def _finish(branch: _ForkingRun, spec: StudySpec, heights: np.ndarray, fill_impa
     )
 
 
-def run_member(spec: StudySpec, label: str, step_factor: float = 1.0) -> Member:
-    """Fill ``spec`` once, then run it with its time step × ``step_factor`` and its twin with half of that."""
+def run_member(spec: StudySpec, label: str, step_factor: float = 1.0, judged: bool = True) -> Member:
+    """Fill ``spec`` once, then run it with its time step × ``step_factor`` and its twin with half of that (the
+    twin deferred unless ``judged``: :class:`Member`)."""
     runner = _ForkingRun(spec)
     impact = fill_impact_overlap(runner.scene, runner.protocol.gravity)
     runner.start()
@@ -352,16 +369,19 @@ def run_member(spec: StudySpec, label: str, step_factor: float = 1.0) -> Member:
     heights = bodies.position[granules, 2] - bottom
     twin = copy.deepcopy(runner)
     twin.scale_time_step(0.5)
-    return Member(label, _finish(runner, spec, heights.copy(), impact), _finish(twin, spec, heights.copy(), impact))
+    finish_twin = functools.partial(_finish, twin, spec, heights.copy(), impact)
+    run = _finish(runner, spec, heights.copy(), impact)
+    return Member(label, run, judged, finish_twin() if judged else finish_twin)
 
 
 def run_member_of(case: HardCase, index: int, reduced: bool = True) -> Member:
     """Member ``index`` of ``case`` (0-based): the suite's seed index + 1, or the index-th step factor."""
+    judged = ensemble_size(case, reduced) >= 3
     if case.has_granules:
         seed = index + 1
-        return run_member(case_spec(case, reduced=reduced, seed=seed), f"seed {seed}")
+        return run_member(case_spec(case, reduced=reduced, seed=seed), f"seed {seed}", judged=judged)
     factor = ENSEMBLE_STEP_FACTORS[index]
-    return run_member(case_spec(case, reduced=reduced), f"step x {factor}", factor)
+    return run_member(case_spec(case, reduced=reduced), f"step x {factor}", factor, judged)
 
 
 class CaseRuns:
@@ -460,7 +480,7 @@ def describe(case: HardCase, members: list[Member]) -> dict[str, Any]:
         "time_step / limit": first.time_step / first.time_step_limit,
         "largest overlap / radius by class": overlaps,
         "largest residual / work": max(run.energy_residual_over_work() for member in members for run in member.runs),
-        "E_d per cycle [J] (first member, twin)": (energies(first), energies(members[0].twin)),
+        "E_d per cycle [J] (first member's runs)": [energies(run) for run in members[0].runs],
         "failures": sorted({run.dataset.attrs["failure"][:90] for member in members for run in member.runs} - {""}),
         "escaped": max(int(np.nanmax(run.dataset["escaped_granules"].values)) for m in members for run in m.runs),
     }

@@ -3,7 +3,9 @@ ledger closed to 1 % of the work, and the loop independent of the time step.
 
 Each case (tests/stability/hard_cases.py: HARD_CASES) is the quick study reduced for CI plus the overrides
 that make it hard; its members run with their half-time-step twins (session cache). The full-size variants
-(the unreduced quick study) are marked slow. Every bound is asserted in every case, in every member and twin.
+(the unreduced quick study) are marked slow. Every bound is asserted in every case and member, and in the twins of
+the ensembles the half-step test judges; a case with one member runs its twin only where the residual test needs
+it (hard_cases.Member): at half the step its bounds are those of an easier run, and it cost two thirds of the case.
 
 **Overlaps** (the decision of issue 8), in every stage's samples:
 
@@ -167,7 +169,8 @@ def test_overlaps_stay_within_their_bounds(case_runs, case, reduced):
 def test_energy_residual_is_below_one_percent_of_the_work_or_the_step_s(case_runs, case, reduced):
     """max |work in − (Δ stored + dissipated)| over the run below 1 % of the work of gravity, pressure and drive,
     or, where the default step leaves more, RESIDUAL_CONVERGENCE times smaller at half the step in every member
-    and below 1 % there on the ensemble's mean: the ledger's integration error, not a term it misses. The mean,
+    and below 1 % there on the ensemble's mean: the ledger's integration error, not a term it misses (a member
+    the half-step test does not judge runs its twin only then; an ensemble's twins are all held to the mean). The mean,
     not each member, because a chaotic member's residual scatters: the inflated empty envelope's half-step
     residual was 0.53–1.06 % over six members on two engine versions (mean 0.83 %, standard deviation 0.18 %;
     1.7–3.2 % at its default step), so one member in six exceeded 1 % while every one shrank by 1.6–3.6 times.
@@ -178,11 +181,14 @@ def test_energy_residual_is_below_one_percent_of_the_work_or_the_step_s(case_run
     members = case_runs.checked(case, reduced)
     half_step_residuals = []
     for member in members:
-        at_step, at_half_step = (run.energy_residual_over_work() for run in member.runs)
         if case.time_step_fraction is not None:
             limit = RESIDUAL_LIMIT * case.time_step_fraction / DEFAULT_TIME_STEP_SAFETY
-            assert max(at_step, at_half_step) < limit, describe(case, members)
+            assert max(run.energy_residual_over_work() for run in member.runs) < limit, describe(case, members)
             continue
+        at_step = member.run.energy_residual_over_work()
+        if at_step < RESIDUAL_LIMIT and not member.judged:
+            continue  # within the bound, and no ensemble to judge: its twin is not needed
+        at_half_step = member.twin.energy_residual_over_work()
         assert at_step < RESIDUAL_LIMIT or at_step > RESIDUAL_CONVERGENCE * at_half_step, describe(case, members)
         half_step_residuals.append(at_half_step)
     if half_step_residuals:
