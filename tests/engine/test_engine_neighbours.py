@@ -152,6 +152,30 @@ def test_neighbour_list_is_a_sorted_half_list(scenes):
     assert pairs.other.shape[0] == int(np.count_nonzero(np.triu(within, k=1)))
 
 
+def test_a_list_of_mixed_radii_is_the_brute_force_half_list(scenes):
+    """With radii that differ (the cells are sized by the largest reach, so a small particle scans cells far wider
+    than its own reach) the list is still exactly the pairs within r_i + r_j + skin, the shear history of a pair
+    present in the old list is carried, and a new pair starts without one."""
+    from vppsim.engine.numba.neighbours import build_pairs
+
+    sim = scenes.simulation(frictional_box(scenes, n=160, seed=3), time_step(scenes), local_damping=0.3,
+                            max_overlap_ratio=0.3)
+    sim.advance(400)
+    b = sim.bodies
+    old = sim.pairs
+    assert np.count_nonzero(np.any(old.shear_force != 0.0, axis=1)) > 0  # a history to carry
+    b.radius[::3] *= 0.5
+    pairs = build_pairs(b, sim.materials, sim.links.partners, sim.params.skin, False, old)
+    reach = b.radius[:, None] + b.radius[None, :] + sim.params.skin
+    within = np.linalg.norm(b.position[:, None] - b.position[None, :], axis=-1) < reach
+    owner, other = np.nonzero(np.triu(within, k=1))
+    assert np.array_equal(pairs.owner, owner) and np.array_equal(pairs.other, other)
+    old_rows = {(int(i), int(j)): q for q, (i, j) in enumerate(zip(old.owner, old.other))}
+    for p, key in enumerate(zip(owner.tolist(), other.tolist())):
+        expected = old.shear_force[old_rows[key]] if key in old_rows else np.zeros(3)
+        assert np.array_equal(pairs.shear_force[p], expected), key
+
+
 @pytest.mark.parametrize("n_chunks", [1, 2, 3, 8])
 def test_pair_chunks_cover_the_list_in_runs_of_equal_cost(n_chunks):
     """The pair kernel's chunks (balanced at each build) are consecutive runs that cover every pair once, and each
