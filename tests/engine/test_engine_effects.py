@@ -47,9 +47,11 @@ def small_box(scenes, **options):
     return scenes.granular_box(48, **settings)
 
 
-def run(scenes, scene, *, local_damping=0.3):
+def run(scenes, scene, *, local_damping=0.3, threads=1):
     """Run STEPS steps in chunks, counting the contacts seen at each chunk end (``sim.contacts_seen``)."""
-    sim = scenes.simulation(scene, time_step(scenes), local_damping=local_damping, max_overlap_ratio=0.3)
+    sim = scenes.simulation(
+        scene, time_step(scenes), local_damping=local_damping, max_overlap_ratio=0.3, threads=threads
+    )
     sim.contacts_seen = 0
     for _ in range(STEPS // 100):
         sim.advance(100)
@@ -258,12 +260,8 @@ def test_a_serial_simulation_of_two_threads_builds_on_one_and_gives_the_one_thre
     such runs side by side on two cores took four times as long. Its numbers are those of the one-thread run."""
     scene = small_box(scenes)
     one_thread = run(scenes, scene)
-    two_threads = scenes.simulation(scene, time_step(scenes), local_damping=0.3, max_overlap_ratio=0.3, threads=2)
+    two_threads = run(scenes, scene, threads=2)
     assert not two_threads.parallel
-    two_threads.contacts_seen = 0
-    for _ in range(STEPS // 100):
-        two_threads.advance(100)
-        assert numba.get_num_threads() == 1
-        two_threads.contacts_seen += two_threads.contact_count()
+    assert numba.get_num_threads() == 1  # each advance sets it
     assert two_threads.neighbour_builds == one_thread.neighbour_builds > 1
     assert_same_run(one_thread, two_threads)

@@ -356,7 +356,7 @@ def _finish(branch: _ForkingRun, spec: StudySpec, heights: np.ndarray, fill_impa
     )
 
 
-def run_member(spec: StudySpec, label: str, step_factor: float = 1.0, judged: bool = True) -> Member:
+def run_member(spec: StudySpec, label: str, step_factor: float, judged: bool) -> Member:
     """Fill ``spec`` once, then run it with its time step × ``step_factor`` and its twin with half of that (the
     twin deferred unless ``judged``: :class:`Member`)."""
     runner = _ForkingRun(spec)
@@ -379,7 +379,7 @@ def run_member_of(case: HardCase, index: int, reduced: bool = True) -> Member:
     judged = ensemble_size(case, reduced) >= 3
     if case.has_granules:
         seed = index + 1
-        return run_member(case_spec(case, reduced=reduced, seed=seed), f"seed {seed}", judged=judged)
+        return run_member(case_spec(case, reduced=reduced, seed=seed), f"seed {seed}", 1.0, judged)
     factor = ENSEMBLE_STEP_FACTORS[index]
     return run_member(case_spec(case, reduced=reduced), f"step x {factor}", factor, judged)
 

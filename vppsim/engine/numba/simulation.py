@@ -231,7 +231,7 @@ class Simulation:
         """Advance ``n_steps`` time steps under the current controls; raises SimulationUnstable on the guard."""
         advance = build_advance(self.effects, self.parallel)
         # per call: another Simulation of this process may have set its own. A serial simulation runs the neighbour
-        # build's parallel passes on one thread: woken for every build (every 18-90 steps in the small scenes), the
+        # build's parallel passes on one thread: woken for every build (every few dozen steps in the small scenes), the
         # second OpenMP thread then spins on after it, and two such runs started side by side on two cores took 52 s
         # against 13.5 s with numerics.threads=1 (the reduced quick study, 2 cycles).
         numba.set_num_threads(self.threads if self.parallel else 1)
