@@ -5,8 +5,8 @@
 Efficiency = T(1 worker) / (workers x T(workers)): 1.0 when the runs spread perfectly over the workers. Both
 timings are of whole sweeps (worker start-up, imports and Numba cache loading included) that run all 4 points
 (``force``), after a warm-up sweep that fills every worker's Numba cache slot, so compilation is not timed.
-'tiny' is the sweep tests' study (:mod:`vppsim.sweep.tiny_study`, about a second of engine time per run, so
-start-up weighs heavily); 'reduced' is studies/quick.yaml with 2 drive cycles (about 20 s a run on an idle core).
+'tiny' is the sweep tests' study (:mod:`vppsim.sweep.tiny_study`, about 6 s a run in a warm process, so
+start-up weighs in); 'reduced' is studies/quick.yaml with 2 drive cycles (about 20 s a run on an idle core).
 """
 
 from __future__ import annotations

@@ -51,6 +51,22 @@ def test_live_processes_hold_distinct_slots_and_a_dead_ones_slot_is_reused(tmp_p
             process.wait()
 
 
+
+def test_a_new_holder_removes_the_unfinished_copies_a_dead_seeder_left(tmp_path):
+    """A worker killed while seeding its slot leaves ``<entry>.seed.<pid>`` files (Numba reads none of them); the
+    slot's next holder deletes them and nothing else."""
+    folder = tmp_path / "slot-0" / "engine_numba"
+    folder.mkdir(parents=True)
+    leftover = folder / "neighbours._build-148.py311.nbi.seed.4242"
+    kept = [folder / "seed.kernel-12.py311.nbi", folder / "notes.seed.txt", folder / "a.nbi.seed.12x"]
+    for path in (leftover, *kept):
+        path.write_text("x")
+    process, slot = _hold_slot(tmp_path, 0)
+    process.wait()
+    assert slot == tmp_path / "slot-0"
+    assert not leftover.exists()
+    assert all(path.exists() for path in kept)
+
 _COMPILE_ONE_KERNEL = """
 import json, sys
 if sys.argv[2]:

@@ -16,7 +16,8 @@ A slot is *seeded* when claimed, before the worker imports the engine: for each 
 the Numba cache entries it lacks (or holds older) from the warmest cache this machine already has for that folder
 — the one the process would use without a slot (``$NUMBA_CACHE_DIR``, else the in-tree ``__pycache__``) or
 another slot. Numba checks every copied entry as it checks its own (its version, the source file's stamp, the
-machine), and compiles what is missing or stale, so a copy can only save work. A cold compile of the engine is
+machine), and compiles what is missing or stale, so a copy can only save work. A copy is written under a
+temporary name and renamed; the temporary files of a worker killed mid-seed are deleted by the slot's next holder. A cold compile of the engine is
 about a minute of one core (the tiny study's three stages: 64 s against 13 s warm, on the 2-core development
 machine), which every fresh slot paid before: a sweep's workers, a Dask worker, each test session's slots.
 
@@ -88,6 +89,7 @@ def claim_cache_slot(cache_root: Path | str) -> Path:
             continue
         slot = cache_root / f"slot-{index}"
         slot.mkdir(exist_ok=True)
+        remove_unfinished_copies(slot)
         seed_cache_slot(slot, cache_root)
         _claimed_slot = (slot, lock_file)
         return slot
@@ -96,6 +98,19 @@ def claim_cache_slot(cache_root: Path | str) -> Path:
 
 #: The engine's source folders (every Numba-compiled function lives below vppsim/engine).
 _ENGINE = Path(__file__).resolve().parents[1] / "engine"
+
+#: Infix of a seeding's temporary files, ``<entry>.seed.<pid>``.
+_SEED_INFIX = ".seed"
+
+
+def remove_unfinished_copies(slot: Path) -> None:
+    """Delete the temporary files a seeding left in ``slot`` (``<entry>.seed.<pid>``, :func:`seed_cache_slot`): only
+    the slot's holder writes them, so once its lock is held they are a dead holder's unfinished copies, which Numba
+    never reads and nothing else would remove."""
+    for path in slot.rglob(f"*{_SEED_INFIX}*"):
+        stem, _, pid = path.name.rpartition(".")
+        if stem.endswith(_SEED_INFIX) and pid.isdigit():
+            path.unlink(missing_ok=True)
 
 
 def seed_cache_slot(slot: Path, cache_root: Path) -> None:
@@ -126,7 +141,7 @@ def seed_cache_slot(slot: Path, cache_root: Path) -> None:
                 target.mkdir(parents=True, exist_ok=True)
                 mine.unlink(missing_ok=True)  # until the new index lands, none points at the data being replaced
                 for path in entry:
-                    temporary = target / f"{path.name}.seed.{os.getpid()}"
+                    temporary = target / f"{path.name}{_SEED_INFIX}.{os.getpid()}"
                     shutil.copy2(path, temporary)  # keeps the time stamp the test above compares
                     os.replace(temporary, target / path.name)
             except FileNotFoundError:
