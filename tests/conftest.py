@@ -3,14 +3,20 @@
 * tests/seeds.py as ``vppsim_tests_seeds``: every seed of the suite, shifted by ``VPPSIM_TEST_SEED_OFFSET``;
 * tests/ensembles.py as ``vppsim_tests_ensembles``: the statistics that compare ensembles of chaotic runs;
 * the store, analysis, report and export fixtures of tests/store/shared_fixtures.py (synthetic runs and tiny
-  real runs).
+  real runs);
+* the root of the sweep workers' Numba cache slots, one for the whole test run.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
 from pathlib import Path
+
+import pytest
+
+from vppsim.sweep.workers import WORKER_CACHE_VARIABLE
 
 _TESTS = Path(__file__).resolve().parent
 
@@ -34,3 +40,17 @@ real_results_root = _shared.real_results_root
 
 def pytest_report_header(config):
     return f"vppsim test seeds shifted by {_seeds.SEED_OFFSET} (VPPSIM_TEST_SEED_OFFSET)"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def worker_cache_root(tmp_path_factory):
+    """The root of every sweep, Dask and calibration worker's Numba cache slot in this test run (never the user's
+    cache directory): one for all xdist workers (under their base directories' common parent), as a machine has
+    one, so a worker's slot is seeded with what any other test's workers compiled."""
+    base = tmp_path_factory.getbasetemp()
+    root = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "worker-cache"
+    root.mkdir(exist_ok=True)
+    patch = pytest.MonkeyPatch()
+    patch.setenv(WORKER_CACHE_VARIABLE, str(root))
+    yield root
+    patch.undo()

@@ -16,7 +16,6 @@ import pytest
 import xarray as xr
 
 from vppsim.engine.result import STAGE_CODES
-from vppsim.sweep.workers import WORKER_CACHE_VARIABLE
 from vppsim_tests_seeds import seed
 from vppsim_tests_shared_fixtures import load_test_module
 
@@ -74,14 +73,6 @@ def write_loop_csv(run_directory: Path, path: Path) -> Path:
         writer.writerow(["time", "displacement", "force"])
         writer.writerows(zip(*(column.tolist() for column in columns)))
     return path
-
-
-@pytest.fixture(scope="session", autouse=True)
-def fit_worker_cache_root(tmp_path_factory):
-    """The session's root of the sweep workers' Numba cache slots (not the user's cache directory)."""
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv(WORKER_CACHE_VARIABLE, str(tmp_path_factory.mktemp("fit-worker-cache")))
-        yield
 
 
 @pytest.fixture(scope="session")

@@ -2,24 +2,12 @@
 
 The tests that use the Dask cluster share one xdist group (``dask-cluster``), so a test session starts one
 cluster of 2 worker processes, not one per xdist worker and module. Sweep workers keep their Numba caches in
-slots under one cache root per test session (``$VPPSIM_WORKER_CACHE``), not under the user's cache directory.
+slots under the test run's cache root (tests/conftest.py, ``$VPPSIM_WORKER_CACHE``), not the user's cache directory.
 """
 
 from __future__ import annotations
 
 import pytest
-
-from vppsim.sweep.workers import WORKER_CACHE_VARIABLE
-
-
-@pytest.fixture(scope="session", autouse=True)
-def worker_cache_root(tmp_path_factory):
-    """The session's root of the sweep workers' cache slots, handed to spawned workers by the environment."""
-    root = tmp_path_factory.mktemp("worker-cache")
-    patch = pytest.MonkeyPatch()
-    patch.setenv(WORKER_CACHE_VARIABLE, str(root))
-    yield root
-    patch.undo()
 
 
 @pytest.fixture(scope="session")

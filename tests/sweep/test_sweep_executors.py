@@ -4,6 +4,7 @@ worker preparation (thread budget, private Numba cache slots) — on local proce
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import sweep_tasks
@@ -21,17 +22,13 @@ def local_executor(tmp_path):
         yield executor
 
 
-@pytest.fixture(scope="module")
-def dask_cache_root(tmp_path_factory):
-    """One cache root for the module: a Dask worker process keeps the slot it claimed first for its life."""
-    return tmp_path_factory.mktemp("dask-cache")
-
-
 @pytest.fixture
-def dask_executor(dask_cluster, dask_cache_root):
+def dask_executor(dask_cluster, worker_cache_root):
+    """The session's cluster with the test run's cache root (a Dask worker process keeps the slot it claimed first
+    for its life, so every executor on it names the same root)."""
     from distributed import Client
 
-    with DaskExecutor(Client(dask_cluster, set_as_default=False), cache_root=dask_cache_root) as executor:
+    with DaskExecutor(Client(dask_cluster, set_as_default=False), cache_root=worker_cache_root) as executor:
         yield executor
 
 
@@ -118,11 +115,13 @@ def test_local_workers_get_private_cache_slots_and_their_thread_share(local_exec
     assert settings[0]["pid"] != settings[1]["pid"]
 
 
-def test_dask_workers_get_private_cache_slots_and_their_thread_share(dask_executor, dask_cache_root, tmp_path):
+def test_dask_workers_get_private_cache_slots_and_their_thread_share(dask_executor, worker_cache_root, tmp_path):
     barrier = (str(tmp_path / "barrier"), 2)
     outcomes = dask_executor.run(sweep_tasks.worker_settings, {"a": barrier, "b": barrier})
     settings = [outcome.value for outcome in outcomes.values()]
-    assert {setting["slot"] for setting in settings} == {str(dask_cache_root / f"slot-{n}") for n in (0, 1)}
+    slots = {Path(setting["slot"]) for setting in settings}
+    # two slots of the run's root (which others, held by the other tests' live workers, is not fixed)
+    assert len(slots) == 2 and {slot.parent for slot in slots} == {worker_cache_root}
     assert all(setting["cache_directory"] == setting["slot"] for setting in settings)
     cores = dask_executor.client.run(available_cores)
     assert all(setting["numba_threads"] == max(1, min(cores.values()) // 2) for setting in settings)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -68,10 +69,18 @@ def test_a_new_holder_removes_the_unfinished_copies_a_dead_seeder_left(tmp_path)
     assert all(path.exists() for path in kept)
 
 _COMPILE_ONE_KERNEL = """
-import json, sys
+import json, os, shutil, sys
+from pathlib import Path
 if sys.argv[2]:
-    from vppsim.sweep.workers import claim_cache_slot, use_numba_settings
+    from vppsim.sweep.workers import claim_cache_slot, reseed_claimed_slot, use_numba_settings
+    own_cache = os.environ["NUMBA_CACHE_DIR"]
     use_numba_settings(1, claim_cache_slot(sys.argv[2]))
+    if sys.argv[3]:
+        # after the claim, another worker's slot (or this process's own cache) gets the entries of the cache
+        # sys.argv[3]; then a run begins
+        where = Path(own_cache) if sys.argv[4] == "own" else Path(sys.argv[2]) / "slot-9"
+        shutil.copytree(sys.argv[3], where, dirs_exist_ok=True)
+        reseed_claimed_slot()
 import numpy as np
 from vppsim.engine.numba import neighbours
 kernel = getattr(neighbours, sys.argv[1])
@@ -84,12 +93,20 @@ print(json.dumps({"hits": sum(stats.cache_hits.values()), "misses": sum(stats.ca
 """
 
 
-def _engine_kernel_run(numba_cache: Path, cache_root: Path | None = None, kernel: str = "_counting_sort") -> dict:
+def _engine_kernel_run(
+    numba_cache: Path,
+    cache_root: Path | None = None,
+    kernel: str = "_counting_sort",
+    appears: Path | None = None,
+    appears_in: str = "sibling",
+) -> dict:
     """Load or compile the engine kernel ``kernel`` (of neighbours.py) in a new process whose ``NUMBA_CACHE_DIR``
-    is ``numba_cache``, as a sweep worker with a slot under ``cache_root`` when given; its cache hits and misses."""
+    is ``numba_cache``, as a sweep worker with a slot under ``cache_root`` when given (and, with ``appears``, that
+    cache's entries copied after the claim, before a run, into a sibling slot or, ``appears_in="own"``, into
+    ``numba_cache``); its cache hits and misses."""
     output = subprocess.run(
-        [sys.executable, "-c", _COMPILE_ONE_KERNEL, kernel, str(cache_root or "")], capture_output=True, text=True,
-        check=True, env=dict(os.environ, NUMBA_CACHE_DIR=str(numba_cache)),
+        [sys.executable, "-c", _COMPILE_ONE_KERNEL, kernel, str(cache_root or ""), str(appears or ""), appears_in],
+        capture_output=True, text=True, check=True, env=dict(os.environ, NUMBA_CACHE_DIR=str(numba_cache)),
     ).stdout
     return json.loads(output.splitlines()[-1])
 
@@ -113,6 +130,29 @@ def test_a_slot_that_holds_other_entries_still_gets_the_ones_it_lacks(tmp_path):
     assert _engine_kernel_run(warm, kernel="_cell_grid")["misses"] == 1
     assert _engine_kernel_run(warm, root, kernel="_cell_grid") == {"hits": 1, "misses": 0}
     assert _engine_kernel_run(warm, root) == {"hits": 1, "misses": 0}, "the slot's own entry is kept"
+
+
+def test_a_slot_gets_the_entries_of_every_cache_not_only_the_warmest(tmp_path):
+    """The in-tree cache (here ``warm``) holds as many indexes as another slot but not that slot's: the new slot
+    gets both, the newest copy of each."""
+    warm, other, root = tmp_path / "warm", tmp_path / "other", tmp_path / "slots"
+    assert _engine_kernel_run(warm)["misses"] == 1
+    assert _engine_kernel_run(other, kernel="_cell_grid")["misses"] == 1
+    shutil.copytree(other, root / "slot-7")  # as a worker of another sweep compiled it into its slot
+    assert _engine_kernel_run(warm, root, kernel="_cell_grid") == {"hits": 1, "misses": 0}
+    assert _engine_kernel_run(warm, root) == {"hits": 1, "misses": 0}
+
+
+@pytest.mark.parametrize("appears_in", ["sibling", "own"])
+def test_a_worker_loads_what_was_compiled_after_it_claimed_its_slot(tmp_path, appears_in):
+    """As a Dask worker, which claims its slot when it joins the cluster, long before a sweep whose kernels another
+    worker (``sibling``) or the driver's process (``own``: the cache the worker had before its slot) compiles: its
+    slot is seeded again before each run."""
+    other, cold, root = tmp_path / "other", tmp_path / "cold", tmp_path / "slots"
+    assert _engine_kernel_run(other, kernel="_cell_grid")["misses"] == 1
+    loaded = _engine_kernel_run(cold, root, kernel="_cell_grid", appears=other, appears_in=appears_in)
+    assert loaded == {"hits": 1, "misses": 0}
+    assert _engine_kernel_run(tmp_path / "cold too", tmp_path / "slots without", kernel="_cell_grid")["misses"] == 1
 
 
 @pytest.mark.parametrize(("workers", "cores", "expected"), [(1, 16, 16), (2, 16, 8), (3, 16, 5), (4, 2, 1), (0, 4, 4)])

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from vppsim.spec.study import StudySpec
 from vppsim.store.runs import find_finished_run
+from vppsim.sweep.workers import reseed_claimed_slot
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +51,7 @@ def run_point(request: PointRequest) -> PointResult:
     from vppsim.pipeline import run_identifier, run_study
 
     started = time.perf_counter()
+    reseed_claimed_slot()
     spec = request.spec
     identifier = run_identifier(spec)
     finished = None if request.force else find_finished_run(request.results_root, spec.name, identifier)

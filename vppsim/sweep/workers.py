@@ -12,14 +12,16 @@ them. The cache root is ``$VPPSIM_WORKER_CACHE`` or ``$XDG_CACHE_HOME/vppsim/num
 it needs no driver-side compile, works unchanged on remote Dask workers, and a kernel specialisation the
 warm-up missed could not reintroduce the race.
 
-A slot is *seeded* when claimed, before the worker imports the engine: for each folder of engine sources it gets
-the Numba cache entries it lacks (or holds older) from the warmest cache this machine already has for that folder
-— the one the process would use without a slot (``$NUMBA_CACHE_DIR``, else the in-tree ``__pycache__``) or
-another slot. Numba checks every copied entry as it checks its own (its version, the source file's stamp, the
-machine), and compiles what is missing or stale, so a copy can only save work. A copy is written under a
-temporary name and renamed; the temporary files of a worker killed mid-seed are deleted by the slot's next holder. A cold compile of the engine is
-about a minute of one core (the tiny study's three stages: 64 s against 13 s warm, on the 2-core development
-machine), which every fresh slot paid before: a sweep's workers, a Dask worker, each test session's slots.
+A slot is *seeded* when claimed, before the worker imports the engine, and again before each of its runs: for
+each folder of engine sources it gets the Numba cache entries it lacks (or holds older) from the caches this
+machine already has for that folder — the one the process would use without a slot (``$NUMBA_CACHE_DIR``, else
+the in-tree ``__pycache__``) and the other slots — the newest copy of each. Numba reads a function's index when
+the function is first called, so entries copied before a run are loaded by it. Numba checks every copied entry as
+it checks its own (its version, the source file's stamp, the machine), and compiles what is missing or stale, so
+a copy can only save work. A copy is written under a temporary name and renamed; the temporary files of a worker
+killed mid-seed are deleted by the slot's next holder. A cold compile of the engine is about a minute of one core
+(the tiny study's three stages: 64 s against 13 s warm, on the 2-core development machine), which every fresh
+slot paid before: a sweep's workers, a Dask worker, each test session's slots.
 
 Threads. A worker process gets ``NUMBA_NUM_THREADS`` = its thread budget, so that workers x threads <= cores
 on each machine; a study with ``numerics.threads = 0`` ("all cores") then uses the budget, and its spec (and
@@ -46,8 +48,9 @@ WORKER_CACHE_VARIABLE = "VPPSIM_WORKER_CACHE"
 _PR_SET_PDEATHSIG = 1
 """prctl option (linux/prctl.h): the signal this process receives when its parent dies."""
 
-_claimed_slot: tuple[Path, IO[str]] | None = None
-"""This process's cache slot and the open lock file that holds it (kept open for the life of the process)."""
+_claimed_slot: tuple[Path, IO[str], str | None] | None = None
+"""This process's cache slot, the open lock file that holds it (kept open for the life of the process) and the
+``NUMBA_CACHE_DIR`` the process had before (None: the in-tree caches), which its seedings read."""
 
 
 def available_cores() -> int:
@@ -90,8 +93,9 @@ def claim_cache_slot(cache_root: Path | str) -> Path:
         slot = cache_root / f"slot-{index}"
         slot.mkdir(exist_ok=True)
         remove_unfinished_copies(slot)
-        seed_cache_slot(slot, cache_root)
-        _claimed_slot = (slot, lock_file)
+        own_cache = os.environ.get("NUMBA_CACHE_DIR")
+        seed_cache_slot(slot, cache_root, own_cache)
+        _claimed_slot = (slot, lock_file, own_cache)
         return slot
     raise AssertionError("itertools.count() does not end")
 
@@ -113,10 +117,13 @@ def remove_unfinished_copies(slot: Path) -> None:
             path.unlink(missing_ok=True)
 
 
-def seed_cache_slot(slot: Path, cache_root: Path) -> None:
-    """Copy into ``slot`` the Numba cache entries it lacks, or holds older, from the warmest cache of each engine
-    source folder: the one this process would use without a slot (``$NUMBA_CACHE_DIR``, else the in-tree
-    ``__pycache__``) or another slot under ``cache_root``, whichever holds the most indexes.
+def seed_cache_slot(slot: Path, cache_root: Path, own_cache: str | None) -> None:
+    """Copy into ``slot`` the Numba cache entries it lacks, or holds older, from the caches this machine already
+    has for each engine source folder: the one this process would use without a slot (``own_cache``, its
+    ``$NUMBA_CACHE_DIR``, else the in-tree ``__pycache__``) and the other slots under ``cache_root``; of an entry
+    several of them hold, the
+    newest copy. The union, not the warmest one cache: the in-tree cache of a checkout whose tests compiled
+    many variants can lack the few a sweep needs, which another slot's worker has compiled meanwhile.
 
     An entry is one index file (a function's cached overloads) with its data files, copied whole, data first: an
     index never points at another index's data. So a slot left from an older engine (whose kernels carry the old
@@ -124,20 +131,18 @@ def seed_cache_slot(slot: Path, cache_root: Path) -> None:
     and renamed, as Numba writes its own; the slot is this process's alone."""
     from numba.core.caching import UserProvidedCacheLocator
 
-    user_cache = os.environ.get("NUMBA_CACHE_DIR")
     siblings = [path for path in sorted(cache_root.glob("slot-*")) if path.is_dir() and path != slot]
     for folder in sorted({path.parent for path in _ENGINE.rglob("*.py")}):
         subpath = UserProvidedCacheLocator.get_suitable_cache_subpath(str(folder / "__init__.py"))
-        candidates = [Path(user_cache) / subpath] if user_cache else [folder / "__pycache__"]
+        candidates = [Path(own_cache) / subpath] if own_cache else [folder / "__pycache__"]
         candidates += [sibling / subpath for sibling in siblings]
-        source = max(candidates, key=lambda directory: len(list(directory.glob("*.nbi"))))
         target = slot / subpath
-        for index in source.glob("*.nbi"):
+        for index in _newest_indexes(candidates):
             mine = target / index.name
             try:
                 if mine.exists() and mine.stat().st_mtime >= index.stat().st_mtime:
                     continue
-                entry = [*source.glob(f"{glob.escape(index.stem)}.*.nbc"), index]
+                entry = [*index.parent.glob(f"{glob.escape(index.stem)}.*.nbc"), index]
                 target.mkdir(parents=True, exist_ok=True)
                 mine.unlink(missing_ok=True)  # until the new index lands, none points at the data being replaced
                 for path in entry:
@@ -146,6 +151,29 @@ def seed_cache_slot(slot: Path, cache_root: Path) -> None:
                     os.replace(temporary, target / path.name)
             except FileNotFoundError:
                 pass  # its owner replaced it meanwhile; Numba compiles what the copy lacks
+
+
+def _newest_indexes(directories: list[Path]) -> list[Path]:
+    """Of each index file name (``*.nbi``) held in any of ``directories``, the newest copy."""
+    newest: dict[str, tuple[float, Path]] = {}
+    for directory in directories:
+        for index in directory.glob("*.nbi"):
+            try:
+                stamp = index.stat().st_mtime
+            except FileNotFoundError:
+                continue
+            if index.name not in newest or stamp > newest[index.name][0]:
+                newest[index.name] = (stamp, index)
+    return [path for _, path in newest.values()]
+
+
+def reseed_claimed_slot() -> None:
+    """Seed this process's slot again, if it holds one (a sweep worker, before each run): the entries other
+    workers compiled since the slot was claimed are then loaded, not compiled once more. A Dask worker claims its
+    slot when it joins, often before any sweep compiled the kernels its runs need."""
+    if _claimed_slot is not None:
+        slot, _, own_cache = _claimed_slot
+        seed_cache_slot(slot, slot.parent, own_cache)
 
 
 def use_numba_settings(threads: int, cache_directory: Path) -> None:
