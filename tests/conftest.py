@@ -54,3 +54,32 @@ def worker_cache_root(tmp_path_factory):
     patch.setenv(WORKER_CACHE_VARIABLE, str(root))
     yield root
     patch.undo()
+
+
+#: The suite's longest xdist groups (and one long ungrouped test), longest first, with their worker time in the
+#: f49523a clean clone (`--durations`, 2-core AMD EPYC). `--dist loadgroup` hands out groups in collection order,
+#: which is folder order: the stability ensembles came near the end, so one worker could still be running one
+#: while the other had run out of tests. Started first, the long ones leave the short tests to fill in
+#: (longest-first packing). A hint for the scheduler only: every test still runs, in any order.
+LONGEST_FIRST = (
+    "fit",  # about 400 s: the calibration, the Dask fit, the killed calibration, Morris
+    "stability-reduced-no-granules",  # 367 s
+    "stability-reduced-reference",  # 330 s
+    "tests/backends/test_backends_yade_damper.py::test_reduced_quick_study_loops_agree_between_backends",  # 214 s
+    "stability-reduced-time-step-0.9-limit",  # 197 s
+    "dask-cluster",  # about 170 s
+    "physics-damper",  # about 140 s
+)
+
+
+def _longest_first_rank(item) -> int:
+    marker = item.get_closest_marker("xdist_group")
+    group = (marker.args[0] if marker.args else marker.kwargs.get("name")) if marker else None
+    for rank, name in enumerate(LONGEST_FIRST):
+        if name == group or item.nodeid.startswith(name):
+            return rank
+    return len(LONGEST_FIRST)
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=_longest_first_rank)  # stable: the rest keeps its order
