@@ -121,9 +121,9 @@ def seed_cache_slot(slot: Path, cache_root: Path, own_cache: str | None) -> None
     """Copy into ``slot`` the Numba cache entries it lacks, or holds older, from the caches this machine already
     has for each engine source folder: the one this process would use without a slot (``own_cache``, its
     ``$NUMBA_CACHE_DIR``, else the in-tree ``__pycache__``) and the other slots under ``cache_root``; of an entry
-    several of them hold, the
-    newest copy. The union, not the warmest one cache: the in-tree cache of a checkout whose tests compiled
-    many variants can lack the few a sweep needs, which another slot's worker has compiled meanwhile.
+    several of them hold, the newest copy. The union, not the warmest one cache: the in-tree cache of a checkout
+    whose tests compiled many variants can lack the few a sweep needs, which another slot's worker has compiled
+    meanwhile.
 
     An entry is one index file (a function's cached overloads) with its data files, copied whole, data first: an
     index never points at another index's data. So a slot left from an older engine (whose kernels carry the old
