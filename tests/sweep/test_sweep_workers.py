@@ -52,7 +52,6 @@ def test_live_processes_hold_distinct_slots_and_a_dead_ones_slot_is_reused(tmp_p
             process.wait()
 
 
-
 def test_a_new_holder_removes_the_unfinished_copies_a_dead_seeder_left(tmp_path):
     """A worker killed while seeding its slot leaves ``<entry>.seed.<pid>`` files (Numba reads none of them); the
     slot's next holder deletes them and nothing else."""
@@ -67,6 +66,7 @@ def test_a_new_holder_removes_the_unfinished_copies_a_dead_seeder_left(tmp_path)
     assert slot == tmp_path / "slot-0"
     assert not leftover.exists()
     assert all(path.exists() for path in kept)
+
 
 _COMPILE_ONE_KERNEL = """
 import json, os, shutil, sys
