@@ -39,7 +39,11 @@ DRIVE_WARMUP_STEPS = 1_000
 
 #: Column settling before timing (the poured packing is at rest; this builds the shear history).
 SETTLE_STEPS = 2_000
-SETTLE_DAMPING = 0.7
+#: Cundall's λ of the column, in its settling and in its timed windows alike. At 0.2 (the windows' until session 14)
+#: the settled column came apart within its window: its touching pairs fell from 1.19 to 0.11 per granule within
+#: 750 steps (its overlaps are nanometres, and the packing rattles them open), so the windows timed mostly pairs that
+#: do not touch; at 0.7 they stay at 1.2 (tests/cli/test_cli_bench.py).
+COLUMN_DAMPING = 0.7
 COLUMN_TIME_STEP = 3.0e-7  # s, 0.3 of the P-wave estimate of 1 mm granules of 1 GPa, 1050 kg/m³
 
 
@@ -60,7 +64,8 @@ class BenchEntry:
 
 def _simulation(scene: Scene, threads: int, parallel: bool | None = None) -> Simulation:
     sim = Simulation(
-        scene, time_step=COLUMN_TIME_STEP, local_damping=0.2, skin=0.1 * float(scene.radii.min()), threads=threads
+        scene, time_step=COLUMN_TIME_STEP, local_damping=COLUMN_DAMPING, skin=0.1 * float(scene.radii.min()),
+        threads=threads,
     )
     if parallel is not None:
         sim.parallel = parallel
@@ -91,7 +96,7 @@ def _best_times(simulations: list[Simulation], steps: int, repeats: int) -> list
 
 def settled_column() -> Simulation:
     """The poured column after a short run at the Table-1 density (contact history built, not timed)."""
-    sim = Simulation(poured_column_scene(), time_step=COLUMN_TIME_STEP, local_damping=SETTLE_DAMPING, skin=0.1e-3)
+    sim = Simulation(poured_column_scene(), time_step=COLUMN_TIME_STEP, local_damping=COLUMN_DAMPING, skin=0.1e-3)
     sim.advance(SETTLE_STEPS)
     return sim
 

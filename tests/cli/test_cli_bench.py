@@ -78,3 +78,23 @@ def test_the_table1_drive_scene_is_the_saved_packing_in_the_drive_stage():
     assert sim.controls.drive_amplitude > 0.0 and sim.steps > 0
     # the restored packing is loaded, not loose: more contacts than granules after the warm-up
     assert sim.contact_count() > n_particles - n_foil
+
+
+def test_the_column_keeps_its_contacts_through_a_timed_window():
+    """The column's windows time a packing in contact, the work the scene stands for: its touching pairs per
+    granule stay within a fifth of the settled column's over a window of 1000 steps (at the λ = 0.2 of session 13
+    they fell from 1.19 to 0.11 within 750 steps)."""
+    import numpy as np
+
+    from vppsim.bench import column_simulation, settled_column
+
+    settled = settled_column()
+    n = settled.bodies.radius.shape[0]
+    settled_pairs = np.count_nonzero(settled.pairs.penetration > 0.0) / n
+    sim = column_simulation(settled, threads=1)
+    touching = []
+    for _ in range(4):
+        sim.advance(250)
+        touching.append(np.count_nonzero(sim.pairs.penetration > 0.0) / n)
+    assert settled_pairs > 1.0, settled_pairs  # a packing, not a gas
+    assert min(touching) > 0.8 * settled_pairs, (settled_pairs, touching)
