@@ -6,9 +6,10 @@ The settled column of ``vppsim bench`` (vppsim/bench.py: 10 000 granules of r = 
 tan φ = tan 0.5, 1050 kg/m³, on a plate in a rigid cylinder of r = 10 mm, gravity, dt = 3e-7 s, skin 0.1 mm) is
 written as a LAMMPS data file and run with ``pair_style gran/hooke/history`` and ``fix wall/gran
 hooke/history`` at the stiffnesses Yade's linear law gives these granules (k_n = E r = 1e6 N/m, k_s = ν k_n, the
-same for the walls), the same friction, time step and skin, ``fix nve/sphere`` and ``fix gravity``. LAMMPS has no
-Cundall damping: it runs with its viscous damping instead (:data:`NORMAL_DAMPING`; a few multiplications per
-contact), vppsim with the bench column's (``bench.COLUMN_DAMPING``).
+same for the walls), the same friction, time step and skin, ``fix nve/sphere`` and ``fix gravity``, all read off the
+column's scene (:class:`Column`). LAMMPS has no Cundall damping: it runs with its viscous damping instead
+(:data:`DAMPING_FRACTION`; a few multiplications per contact), vppsim with the bench column's
+(``bench.COLUMN_DAMPING``).
 
 LAMMPS settles the column once (its shear history starts empty, :data:`LAMMPS_SETTLE_STEPS`) and writes a
 restart; each window reads it and times ``--steps`` steps (its "Loop time") on one or two processes (``mpirun
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import math
 import re
 import shutil
@@ -34,50 +36,74 @@ import numpy as np
 
 from vppsim import bench
 
-RADIUS = 1.0e-3  # m
-YOUNG_MODULUS = 1.0e9  # Pa
-POISSON_RATIO = 0.25
-FRICTION_ANGLE = 0.5  # rad
-DENSITY = 1050.0  # kg/m³
-CYLINDER_RADIUS = 0.01  # m
-NORMAL_STIFFNESS = YOUNG_MODULUS * RADIUS  # N/m, Yade's 2 E1 r1 E2 r2 / (E1 r1 + E2 r2) for equal granules
-SHEAR_STIFFNESS = POISSON_RATIO * NORMAL_STIFFNESS
-#: LAMMPS's viscous normal damping γ_n [1/s] in place of Cundall's: 0.9 of a critically damped contact of two
-#: granules, 2 sqrt(k_n / m_eff) (the tangential γ_t is half of it), in the settling and the timed windows alike.
-NORMAL_DAMPING = 0.9 * 2.0 * math.sqrt(NORMAL_STIFFNESS / (0.5 * DENSITY * 4.0 / 3.0 * math.pi * RADIUS**3))
 #: Steps of LAMMPS's own settling. The poured positions hold the stresses that vppsim's friction history locks
 #: in; LAMMPS starts without that history, so the packing first comes apart (from 1.7 to 0.05 touching pairs per
 #: granule within 1000 steps at 0.1 of critical damping) and then compacts under gravity again.
 LAMMPS_SETTLE_STEPS = 200_000
+#: LAMMPS's viscous normal damping in place of Cundall's, as a fraction of a critically damped contact of two
+#: granules (γ_n = 2 sqrt(k_n / m_eff); the tangential γ_t is half of it), in the settling and the timed windows.
+DAMPING_FRACTION = 0.9
 
 
-def write_data(path: Path, positions: np.ndarray) -> None:
+@dataclasses.dataclass(frozen=True)
+class Column:
+    """The bench column's granules and walls, read off its scene (one material; the walls take the granules')."""
+
+    radius: float  # m
+    density: float  # kg/m³
+    normal_stiffness: float  # N/m, Yade's 2 E1 r1 E2 r2 / (E1 r1 + E2 r2) = E r for equal granules (and walls)
+    shear_stiffness: float  # N/m, the ratio k_s / k_n x k_n
+    tan_friction: float
+    cylinder_radius: float  # m
+    gravity: float  # m/s², along -z
+
+    @classmethod
+    def of(cls, scene) -> "Column":
+        materials = scene.materials
+        radius = float(scene.radii[0])
+        if not np.all(scene.radii == radius) or len(materials.names) != 1:
+            raise ValueError("the LAMMPS column takes equal granules of one material")
+        normal_stiffness = float(materials.young_modulus[0]) * radius
+        return cls(
+            radius=radius, density=float(materials.density[0]), normal_stiffness=normal_stiffness,
+            shear_stiffness=float(materials.poisson_ratio[0]) * normal_stiffness,
+            tan_friction=math.tan(float(materials.friction_angle[0])), cylinder_radius=scene.cylinder.radius,
+            gravity=-float(scene.gravity[2]),
+        )
+
+    def law(self) -> str:
+        """Arguments of gran/hooke/history and wall/gran hooke/history: K_n K_t γ_n γ_t (NULL: γ_n / 2) μ
+        dampflag."""
+        effective_mass = 0.5 * self.density * 4.0 / 3.0 * math.pi * self.radius**3
+        damping = DAMPING_FRACTION * 2.0 * math.sqrt(self.normal_stiffness / effective_mass)
+        return f"{self.normal_stiffness} {self.shear_stiffness} {damping} NULL {self.tan_friction} 1"
+
+
+def write_data(path: Path, column: Column, positions: np.ndarray) -> None:
     """The granules as a LAMMPS data file (atom_style sphere: id type diameter density x y z)."""
-    top = float(positions[:, 2].max()) + 0.01
+    top = float(positions[:, 2].max()) + 10.0 * column.radius
+    side = column.cylinder_radius + column.radius
     lines = [
         "vppsim benchmark column", "", f"{positions.shape[0]} atoms", "1 atom types", "",
-        f"{-CYLINDER_RADIUS - 0.001} {CYLINDER_RADIUS + 0.001} xlo xhi",
-        f"{-CYLINDER_RADIUS - 0.001} {CYLINDER_RADIUS + 0.001} ylo yhi",
-        f"-0.001 {top} zlo zhi", "", "Atoms # sphere", "",
+        f"{-side} {side} xlo xhi", f"{-side} {side} ylo yhi", f"{-column.radius} {top} zlo zhi", "",
+        "Atoms # sphere", "",
     ]
     lines += [
-        f"{k + 1} 1 {2.0 * RADIUS} {DENSITY} {x:.17g} {y:.17g} {z:.17g}" for k, (x, y, z) in enumerate(positions)
+        f"{k + 1} 1 {2.0 * column.radius} {column.density} {x:.17g} {y:.17g} {z:.17g}"
+        for k, (x, y, z) in enumerate(positions)
     ]
     path.write_text("\n".join(lines) + "\n")
 
 
-#: Arguments of gran/hooke/history and wall/gran hooke/history: K_n K_t γ_n γ_t (NULL: γ_n / 2) μ dampflag.
-LAW = f"{NORMAL_STIFFNESS} {SHEAR_STIFFNESS} {NORMAL_DAMPING} NULL {math.tan(FRICTION_ANGLE)} 1"
-
-
-def _model() -> list[str]:
+def _model(column: Column) -> list[str]:
     """The column's law, walls, gravity, integrator and neighbour list (after the atoms are read)."""
+    law = column.law()
     return [
-        f"pair_style gran/hooke/history {LAW}", "pair_coeff * *",
-        f"neighbor {0.1 * RADIUS} bin", "neigh_modify delay 0 every 1 check yes",
-        f"fix plate all wall/gran hooke/history {LAW} zplane 0.0 NULL",
-        f"fix cylinder all wall/gran hooke/history {LAW} zcylinder {CYLINDER_RADIUS}",
-        "fix gravity all gravity 9.81 vector 0 0 -1", "fix integrate all nve/sphere",
+        f"pair_style gran/hooke/history {law}", "pair_coeff * *",
+        f"neighbor {0.1 * column.radius} bin", "neigh_modify delay 0 every 1 check yes",
+        f"fix plate all wall/gran hooke/history {law} zplane 0.0 NULL",
+        f"fix cylinder all wall/gran hooke/history {law} zcylinder {column.cylinder_radius}",
+        f"fix gravity all gravity {column.gravity} vector 0 0 -1", "fix integrate all nve/sphere",
         f"timestep {bench.COLUMN_TIME_STEP}",
         "compute contacts all contact/atom", "compute contact_sum all reduce sum c_contacts",
         "thermo_style custom step atoms c_contact_sum ke", "thermo 1000",
@@ -94,36 +120,36 @@ def _run_lammps(lmp: str, folder: Path, script: str, processes: int) -> str:
     return (folder / "screen.txt").read_text()
 
 
-def _contacts_per_granule(text: str, n: int) -> float:
-    """Touching contacts per granule at the last thermo line (contact/atom counts each contact at both granules)."""
+def _touching_pairs_per_granule(text: str, n: int) -> float:
+    """Touching pairs per granule at the last thermo line (contact/atom counts each pair at both granules)."""
     rows = [line.split() for line in text.splitlines() if re.match(r"\s*\d+\s+\d+\s+[0-9.eE+-]+\s+", line)]
     return float(rows[-1][2]) / 2.0 / n
 
 
-def settle_lammps(lmp: str, folder: Path, positions: np.ndarray) -> float:
+def settle_lammps(lmp: str, folder: Path, column: Column, positions: np.ndarray) -> float:
     """Settle the column in LAMMPS (:data:`LAMMPS_SETTLE_STEPS`) and write ``column.restart`` (positions,
-    velocities and shear histories) in ``folder``; returns the contacts per granule it ends with."""
-    write_data(folder / "column.data", positions)
+    velocities and shear histories) in ``folder``; returns the touching pairs per granule it ends with."""
+    write_data(folder / "column.data", column, positions)
     script = [
         "units si", "atom_style sphere", "atom_modify map array", "boundary f f f", "comm_modify vel yes",
-        "read_data column.data", *_model(), f"run {LAMMPS_SETTLE_STEPS}", "write_restart column.restart",
+        "read_data column.data", *_model(column), f"run {LAMMPS_SETTLE_STEPS}", "write_restart column.restart",
     ]
     text = _run_lammps(lmp, folder, "\n".join(script) + "\n", 1)
-    return _contacts_per_granule(text, positions.shape[0])
+    return _touching_pairs_per_granule(text, positions.shape[0])
 
 
-def lammps_window(lmp: str, folder: Path, n: int, steps: int, processes: int) -> tuple[float, float]:
+def lammps_window(lmp: str, folder: Path, column: Column, n: int, steps: int, processes: int) -> tuple[float, float]:
     """Wall time [s] of ``steps`` steps ("Loop time") from the settled restart on ``processes`` MPI ranks (cut along
-    z), and the contacts per granule at their end."""
+    z), and the touching pairs per granule at their end."""
     script = [
         "units si", "atom_style sphere", "atom_modify map array", "boundary f f f", "comm_modify vel yes",
-        f"processors 1 1 {processes}", "read_restart column.restart", *_model(), f"run {steps}",
+        f"processors 1 1 {processes}", "read_restart column.restart", *_model(column), f"run {steps}",
     ]
     text = _run_lammps(lmp, folder, "\n".join(script) + "\n", processes)
     loops = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms", text)
     if len(loops) != 1 or int(loops[0][1]) != steps or int(loops[0][2]) != n:
         raise RuntimeError(f"LAMMPS did not run the {steps} timed steps with every granule:\n{text[-2000:]}")
-    return float(loops[0][0]), _contacts_per_granule(text, n)
+    return float(loops[0][0]), _touching_pairs_per_granule(text, n)
 
 
 def vppsim_window(sim, steps: int) -> tuple[float, float]:
@@ -153,11 +179,12 @@ def main() -> None:
         entries[f"vppsim, {threads} thread(s)"] = lambda sim=sim: vppsim_window(sim, arguments.steps)
     with tempfile.TemporaryDirectory() as name:
         folder = Path(name)
-        settled_contacts = settle_lammps(arguments.lmp, folder, settled.bodies.position)
+        column = Column.of(settled.scene)
+        settled_contacts = settle_lammps(arguments.lmp, folder, column, settled.bodies.position)
         print(f"LAMMPS settled: {settled_contacts:.2f} touching pairs per granule after {LAMMPS_SETTLE_STEPS} steps")
         for processes in (1, 2):
             entries[f"LAMMPS gran/hooke/history, {processes} process(es)"] = (
-                lambda processes=processes: lammps_window(arguments.lmp, folder, n, arguments.steps, processes)
+                lambda processes=processes: lammps_window(arguments.lmp, folder, column, n, arguments.steps, processes)
             )
         best = dict.fromkeys(entries, (float("inf"), 0.0))
         for _ in range(arguments.rounds):
