@@ -95,6 +95,11 @@ def write_data(path: Path, column: Column, positions: np.ndarray) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+#: The input's first lines: SI units, finite spheres in a fixed box, velocities sent with the ghost atoms (the
+#: granular pair styles need them).
+PREAMBLE = ("units si", "atom_style sphere", "atom_modify map array", "boundary f f f", "comm_modify vel yes")
+
+
 def _model(column: Column) -> list[str]:
     """The column's law, walls, gravity, integrator and neighbour list (after the atoms are read)."""
     law = column.law()
@@ -131,8 +136,8 @@ def settle_lammps(lmp: str, folder: Path, column: Column, positions: np.ndarray)
     velocities and shear histories) in ``folder``; returns the touching pairs per granule it ends with."""
     write_data(folder / "column.data", column, positions)
     script = [
-        "units si", "atom_style sphere", "atom_modify map array", "boundary f f f", "comm_modify vel yes",
-        "read_data column.data", *_model(column), f"run {LAMMPS_SETTLE_STEPS}", "write_restart column.restart",
+        *PREAMBLE, "read_data column.data", *_model(column), f"run {LAMMPS_SETTLE_STEPS}",
+        "write_restart column.restart",
     ]
     text = _run_lammps(lmp, folder, "\n".join(script) + "\n", 1)
     return _touching_pairs_per_granule(text, positions.shape[0])
@@ -142,8 +147,7 @@ def lammps_window(lmp: str, folder: Path, column: Column, n: int, steps: int, pr
     """Wall time [s] of ``steps`` steps ("Loop time") from the settled restart on ``processes`` MPI ranks (cut along
     z), and the touching pairs per granule at their end."""
     script = [
-        "units si", "atom_style sphere", "atom_modify map array", "boundary f f f", "comm_modify vel yes",
-        f"processors 1 1 {processes}", "read_restart column.restart", *_model(column), f"run {steps}",
+        *PREAMBLE, f"processors 1 1 {processes}", "read_restart column.restart", *_model(column), f"run {steps}",
     ]
     text = _run_lammps(lmp, folder, "\n".join(script) + "\n", processes)
     loops = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms", text)
