@@ -96,5 +96,5 @@ def test_the_column_keeps_its_contacts_through_a_timed_window():
     for _ in range(4):
         sim.advance(250)
         touching.append(np.count_nonzero(sim.pairs.penetration > 0.0) / n)
-    assert settled_pairs > 1.0, settled_pairs  # a packing, not a gas
+    assert settled_pairs > 0.5, settled_pairs  # a packing (1.07-1.32 seen over 20 000 steps), not a gas (0.1)
     assert min(touching) > 0.8 * settled_pairs, (settled_pairs, touching)
