@@ -37,7 +37,7 @@ import numpy as np
 from vppsim import bench
 
 #: Steps of LAMMPS's own settling. The poured positions hold the stresses that vppsim's friction history locks
-#: in; LAMMPS starts without that history, so the packing first comes apart (from 1.7 to 0.05 touching pairs per
+#: in; LAMMPS starts without that history, so the packing first comes apart (from 1.7 to 0.03 touching pairs per
 #: granule within 1000 steps at 0.1 of critical damping) and then compacts under gravity again.
 LAMMPS_SETTLE_STEPS = 200_000
 #: LAMMPS's viscous normal damping in place of Cundall's, as a fraction of a critically damped contact of two
