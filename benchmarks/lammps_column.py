@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from vppsim import bench
+from vppsim.engine.numba.laws import linear_stiffness
 
 #: Steps of LAMMPS's own settling. The poured positions hold the stresses that vppsim's friction history locks
 #: in; LAMMPS starts without that history, so the packing first comes apart (from 1.7 to 0.03 touching pairs per
@@ -47,12 +48,12 @@ DAMPING_FRACTION = 0.9
 
 @dataclasses.dataclass(frozen=True)
 class Column:
-    """The bench column's granules and walls, read off its scene (one material; the walls take the granules')."""
+    """The bench column's granules and walls, read off its scene (one material, which the walls share)."""
 
     radius: float  # m
     density: float  # kg/m³
-    normal_stiffness: float  # N/m, Yade's 2 E1 r1 E2 r2 / (E1 r1 + E2 r2) = E r for equal granules (and walls)
-    shear_stiffness: float  # N/m, the ratio k_s / k_n x k_n
+    normal_stiffness: float  # N/m, of a pair and of a wall contact alike (laws.linear_stiffness)
+    shear_stiffness: float  # N/m
     tan_friction: float
     cylinder_radius: float  # m
     gravity: float  # m/s², along -z
@@ -61,13 +62,19 @@ class Column:
     def of(cls, scene) -> "Column":
         materials = scene.materials
         radius = float(scene.radii[0])
-        if not np.all(scene.radii == radius) or len(materials.names) != 1:
-            raise ValueError("the LAMMPS column takes equal granules of one material")
-        normal_stiffness = float(materials.young_modulus[0]) * radius
+        young, ratio, angle = (float(materials.young_modulus[0]), float(materials.poisson_ratio[0]),
+                               float(materials.friction_angle[0]))
+        cylinder = scene.cylinder
+        if (
+            not np.all(scene.radii == radius) or len(materials.names) != 1
+            or (cylinder.young_modulus, cylinder.poisson_ratio, cylinder.friction_angle) != (young, ratio, angle)
+        ):
+            raise ValueError("the LAMMPS column takes equal granules of one material, shared by the walls")
+        # a wall contact takes the sphere's radius twice (Yade's convention), so it has the pair's stiffnesses
+        normal_stiffness, shear_stiffness = linear_stiffness(young, radius, ratio, young, radius, ratio)
         return cls(
             radius=radius, density=float(materials.density[0]), normal_stiffness=normal_stiffness,
-            shear_stiffness=float(materials.poisson_ratio[0]) * normal_stiffness,
-            tan_friction=math.tan(float(materials.friction_angle[0])), cylinder_radius=scene.cylinder.radius,
+            shear_stiffness=shear_stiffness, tan_friction=math.tan(angle), cylinder_radius=cylinder.radius,
             gravity=-float(scene.gravity[2]),
         )
 
@@ -163,7 +170,7 @@ def vppsim_window(sim, steps: int) -> tuple[float, float]:
     start = time.perf_counter()
     sim.advance(steps)
     wall = time.perf_counter() - start
-    return wall, np.count_nonzero(sim.pairs.penetration > 0.0) / sim.bodies.radius.shape[0]
+    return wall, bench.touching_pairs_per_particle(sim)
 
 
 def main() -> None:

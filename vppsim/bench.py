@@ -94,6 +94,11 @@ def _best_times(simulations: list[Simulation], steps: int, repeats: int) -> list
     return best
 
 
+def touching_pairs_per_particle(sim: Simulation) -> float:
+    """Touching particle pairs of ``sim``'s neighbour list per particle (wall contacts not counted)."""
+    return np.count_nonzero(sim.pairs.penetration > 0.0) / sim.bodies.radius.shape[0]
+
+
 def settled_column() -> Simulation:
     """The poured column after a short run at the Table-1 density (contact history built, not timed)."""
     sim = Simulation(poured_column_scene(), time_step=COLUMN_TIME_STEP, local_damping=COLUMN_DAMPING, skin=0.1e-3)

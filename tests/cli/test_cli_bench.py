@@ -82,19 +82,16 @@ def test_the_table1_drive_scene_is_the_saved_packing_in_the_drive_stage():
 
 def test_the_column_keeps_its_contacts_through_a_timed_window():
     """The column's windows time a packing in contact, the work the scene stands for: its touching pairs per
-    granule stay within a fifth of the settled column's over a window of 1000 steps (at the λ = 0.2 of session 13
-    they fell from 1.19 to 0.11 within 750 steps)."""
-    import numpy as np
-
-    from vppsim.bench import column_simulation, settled_column
+    granule stay above four fifths of the settled column's over a window of 1000 steps (at the λ = 0.2 of
+    session 13 they fell from 1.19 to 0.11 within 750 steps)."""
+    from vppsim.bench import column_simulation, settled_column, touching_pairs_per_particle
 
     settled = settled_column()
-    n = settled.bodies.radius.shape[0]
-    settled_pairs = np.count_nonzero(settled.pairs.penetration > 0.0) / n
+    settled_pairs = touching_pairs_per_particle(settled)
     sim = column_simulation(settled, threads=1)
     touching = []
     for _ in range(4):
         sim.advance(250)
-        touching.append(np.count_nonzero(sim.pairs.penetration > 0.0) / n)
+        touching.append(touching_pairs_per_particle(sim))
     assert settled_pairs > 0.5, settled_pairs  # a packing (1.07-1.32 seen over 20 000 steps), not a gas (0.1)
     assert min(touching) > 0.8 * settled_pairs, (settled_pairs, touching)
