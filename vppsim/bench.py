@@ -83,15 +83,19 @@ def _time_steps(sim: Simulation, steps: int) -> float:
     return time.perf_counter() - start
 
 
-def _best_times(simulations: list[Simulation], steps: int, repeats: int) -> list[float]:
+def _best_times(simulations: list[Simulation], steps: int, repeats: int) -> tuple[list[float], list[Simulation]]:
     """Shortest wall time [s] of ``steps`` steps of each simulation over ``repeats`` rounds, one window of each
-    simulation per round. Every window starts from a copy of the simulation as given, so all windows of an entry
-    do the same work (a packing's contacts open and close as it evolves, and the cost with them)."""
+    simulation per round, and each simulation's state at the end of its last window. Every window starts from a
+    copy of the simulation as given, so all windows of an entry do the same work (a packing's contacts open and
+    close as it evolves, and the cost with them)."""
     best = [float("inf")] * len(simulations)
+    ends: list[Simulation] = list(simulations)
     for _ in range(repeats):
         for k, sim in enumerate(simulations):
-            best[k] = min(best[k], _time_steps(copy.deepcopy(sim), steps))
-    return best
+            window = copy.deepcopy(sim)
+            best[k] = min(best[k], _time_steps(window, steps))
+            ends[k] = window
+    return best, ends
 
 
 def touching_pairs_per_particle(sim: Simulation) -> float:
@@ -106,56 +110,71 @@ def settled_column() -> Simulation:
     return sim
 
 
-def column_simulation(settled: Simulation, threads: int) -> Simulation:
+def column_simulation(settled: Simulation, threads: int, **effect_changes: bool) -> Simulation:
     """The settled column (:func:`settled_column`) as a bench entry on ``threads`` threads (parallel kernels from 2),
-    at the bench's numerics; its first list build carries the settled shear history over."""
+    at the bench's numerics, with the EffectSet fields in ``effect_changes`` switched; its first list build carries
+    the settled shear history over."""
     scene = dataclasses.replace(settled.scene, positions=settled.bodies.position.copy())
+    scene = dataclasses.replace(scene, effects=dataclasses.replace(scene.effects, **effect_changes))
     sim = _simulation(scene, threads, parallel=threads > 1)
     sim.pairs = settled.pairs
     return sim
 
 
+def _packing_note(settled: Simulation, end: Simulation) -> str:
+    """How the column's packing held over a window: touching pairs per granule at its start and end."""
+    return (
+        f"{touching_pairs_per_particle(settled):.2f} -> {touching_pairs_per_particle(end):.2f} touching pairs per "
+        "granule over the window"
+    )
+
+
 def bench_column(threads_list: list[int], steps: int, effects: bool = True, repeats: int = REPEATS) -> list[BenchEntry]:
     """Rates of the settled column for each thread count, then (``effects``) the cost of each effect on one thread."""
     settled = settled_column()
-    contacts = settled.contact_count()
     simulations = [column_simulation(settled, threads) for threads in threads_list]
-    scene = simulations[0].scene
-    walls = _best_times(simulations, steps, repeats)
+    n_particles = simulations[0].scene.n_particles
+    walls, ends = _best_times(simulations, steps, repeats)
     entries = [
         BenchEntry(
-            "column", "numba", threads, scene.n_particles, steps, wall, steps * scene.n_particles / wall,
-            note=f"{contacts / scene.n_particles:.2f} contacts per granule",
+            "column", "numba", threads, n_particles, steps, wall, steps * n_particles / wall,
+            note=_packing_note(settled, end),
         )
-        for threads, wall in zip(threads_list, walls)
+        for threads, wall, end in zip(threads_list, walls, ends)
     ]
     if effects:
-        entries.extend(_effect_costs(scene, steps, repeats))
+        entries.extend(_effect_costs(settled, steps, repeats))
     return entries
 
 
-def _effect_costs(scene: Scene, steps: int, repeats: int) -> list[BenchEntry]:
-    """The column with one effect switched off at a time (one thread): the difference is that effect's cost.
+#: The column's effect variants of :func:`_effect_costs`: label, EffectSet fields switched.
+EFFECT_VARIANTS: dict[str, dict[str, bool]] = {
+    "all effects": {},
+    "without friction": {"friction": False},
+    "without local damping": {"local_damping": False},
+    "without gravity": {"gravity": False},
+    "without the cylinder wall": {"cylinder_wall": False},
+}
 
-    The difference also holds the effect's influence on the state: without the cylinder or the damping the
-    packing's stressed contacts open within the window (contact time ≈ 2 µs, window 1000 × 0.3 µs), and open
-    contacts cost less than touching ones.
+
+def _effect_costs(settled: Simulation, steps: int, repeats: int) -> list[BenchEntry]:
+    """The settled column with one effect switched off at a time (one thread, the settled history carried over, as
+    for the column's own entries): the difference is that effect's cost, on the state the window leaves.
+
+    Without an effect the packing need not hold: without the cylinder, the damping or friction its nanometre
+    overlaps can open within a window, and open contacts cost less than touching ones. Each entry's note therefore
+    gives the touching pairs per granule at the window's start and end: a rate is that effect's cost only where
+    the two stay close to the "all effects" entry's.
     """
-    variants = {
-        "all effects": {},
-        "without friction": {"friction": False},
-        "without local damping": {"local_damping": False},
-        "without gravity": {"gravity": False},
-        "without the cylinder wall": {"cylinder_wall": False},
-    }
-    simulations = [
-        _simulation(dataclasses.replace(scene, effects=dataclasses.replace(scene.effects, **changes)), 1, parallel=False)
-        for changes in variants.values()
-    ]
-    walls = _best_times(simulations, steps, repeats)
+    simulations = [column_simulation(settled, 1, **changes) for changes in EFFECT_VARIANTS.values()]
+    n_particles = settled.scene.n_particles
+    walls, ends = _best_times(simulations, steps, repeats)
     return [
-        BenchEntry("column", "numba", 1, scene.n_particles, steps, wall, steps * scene.n_particles / wall, note=label)
-        for label, wall in zip(variants, walls)
+        BenchEntry(
+            "column", "numba", 1, n_particles, steps, wall, steps * n_particles / wall,
+            note=f"{label}; {_packing_note(settled, end)}",
+        )
+        for label, wall, end in zip(EFFECT_VARIANTS, walls, ends)
     ]
 
 
@@ -249,14 +268,15 @@ def table1_drive(threads: int, overrides: tuple[str, ...] = ()) -> Simulation:
 def bench_table1_drive(threads_list: list[int], steps: int, repeats: int = REPEATS) -> list[BenchEntry]:
     """Rates of the Table 1 drive for each thread count (the best of ``repeats`` windows from the same state)."""
     simulations = [table1_drive(threads) for threads in threads_list]
-    walls = _best_times(simulations, steps, repeats)
+    walls, ends = _best_times(simulations, steps, repeats)
     return [
         BenchEntry(
             "table1-drive", "numba", threads, sim.bodies.radius.shape[0], steps, wall,
             steps * sim.bodies.radius.shape[0] / wall,
-            note=f"drive, time step {sim.time_step:.3g} s, {sim.contact_count()} contacts",
+            note=f"drive, time step {sim.time_step:.3g} s, {sim.contact_count()} -> {end.contact_count()} contacts "
+            "over the window",
         )
-        for threads, sim, wall in zip(threads_list, simulations, walls)
+        for threads, sim, wall, end in zip(threads_list, simulations, walls, ends)
     ]
 
 

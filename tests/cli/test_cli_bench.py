@@ -45,9 +45,31 @@ def test_every_entry_has_the_documented_keys_and_a_rate_the_run_could_reach(benc
     claimed = sum(STEPS * entry["particles"] / entry["particle_steps_per_second"] for entry in entries)
     assert 0.0 < REPEATS * claimed < elapsed, (claimed, elapsed)
     assert [entry["threads"] for entry in entries[:2]] == [1, 2]
-    assert {entry["note"] for entry in entries[2:]} == {
+    assert [entry["note"].split(";")[0] for entry in entries[2:]] == [
         "all effects", "without friction", "without local damping", "without gravity", "without the cylinder wall",
-    }
+    ]
+
+
+def packing(note: str) -> tuple[float, float]:
+    """The touching pairs per granule at the start and the end of a column entry's window, from its note."""
+    held = note.split(";")[-1].strip()
+    start, rest = held.split(" -> ")
+    end, unit = rest.split(" ", 1)
+    assert unit == "touching pairs per granule over the window", note
+    return float(start), float(end)
+
+
+def test_every_column_entry_says_how_its_packing_held(bench_run):
+    """Each column entry, the effect variants too, starts from the settled packing with its history, and its note
+    gives the touching pairs per granule at the start and the end of its window (an effect switched off may let
+    the packing come apart, and then the rate is not that effect's cost). The one-thread entry and the "all
+    effects" variant run the same simulation: the same end."""
+    bench_document, _ = bench_run
+    entries = bench_document["results"]
+    starts = {packing(entry["note"])[0] for entry in entries}
+    assert len(starts) == 1 and starts.pop() > 0.5
+    one_thread, all_effects = entries[0], entries[2]
+    assert packing(one_thread["note"]) == packing(all_effects["note"])
 
 
 def test_speedup_is_the_ratio_of_the_two_thread_and_one_thread_rates(bench_run):
