@@ -159,7 +159,7 @@ EFFECT_VARIANTS: dict[str, dict[str, bool]] = {
 
 def _effect_costs(settled: Simulation, steps: int, repeats: int) -> list[BenchEntry]:
     """The settled column with one effect switched off at a time (one thread, the settled history carried over, as
-    for the column's own entries): the difference is that effect's cost, on the state the window leaves.
+    for the column's own entries): where the packing holds, the difference in rate is that effect's cost.
 
     Without an effect the packing need not hold: without the cylinder, the damping or friction its nanometre
     overlaps can open within a window, and open contacts cost less than touching ones. Each entry's note therefore
