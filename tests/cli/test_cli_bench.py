@@ -60,16 +60,35 @@ def packing(note: str) -> tuple[float, float]:
 
 
 def test_every_column_entry_says_how_its_packing_held(bench_run):
-    """Each column entry, the effect variants too, starts from the settled packing with its history, and its note
-    gives the touching pairs per granule at the start and the end of its window (an effect switched off may let
-    the packing come apart, and then the rate is not that effect's cost). The one-thread entry and the "all
-    effects" variant run the same simulation: the same end."""
+    """Each column entry's note gives the touching pairs per granule at the start (a packing, not a gas) and the end
+    of its window (an effect switched off may let the packing come apart, and then the rate is not that effect's
+    cost). The one-thread entry and the "all effects" variant run the same simulation: the same figures."""
     bench_document, _ = bench_run
     entries = bench_document["results"]
-    starts = {packing(entry["note"])[0] for entry in entries}
-    assert len(starts) == 1 and starts.pop() > 0.5
+    for entry in entries:
+        start, end = packing(entry["note"])
+        assert start > 0.5 and end >= 0.0, entry["note"]
     one_thread, all_effects = entries[0], entries[2]
     assert packing(one_thread["note"]) == packing(all_effects["note"])
+
+
+def test_the_effect_variants_start_from_the_settled_history():
+    """Each effect variant of the column is the settled column with that one effect switched and its contacts'
+    shear history carried over, as for the column's own entries (without it the packing starts out of balance)."""
+    import dataclasses
+
+    import numpy as np
+
+    from vppsim.bench import EFFECT_VARIANTS, column_simulation, settled_column
+
+    settled = settled_column()
+    history = settled.pairs.shear_force
+    assert np.count_nonzero(history) > 0
+    for changes in EFFECT_VARIANTS.values():
+        sim = column_simulation(settled, 1, **changes)
+        assert sim.effects == dataclasses.replace(settled.effects, **changes)
+        assert np.array_equal(sim.bodies.position, settled.bodies.position)
+        assert np.array_equal(sim.pairs.shear_force, history) and np.array_equal(sim.pairs.other, settled.pairs.other)
 
 
 def test_speedup_is_the_ratio_of_the_two_thread_and_one_thread_rates(bench_run):
