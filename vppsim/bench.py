@@ -121,12 +121,20 @@ def column_simulation(settled: Simulation, threads: int, **effect_changes: bool)
     return sim
 
 
-def _packing_note(settled: Simulation, end: Simulation) -> str:
-    """How the column's packing held over a window: touching pairs per granule at its start and end."""
-    return (
-        f"{touching_pairs_per_particle(settled):.2f} -> {touching_pairs_per_particle(end):.2f} touching pairs per "
-        "granule over the window"
-    )
+#: A window whose packing ends with fewer than this fraction of its touching pairs timed a looser packing than the
+#: scene's (the bench's own column keeps its 1.2 per granule within a fifth through 1000 steps:
+#: tests/cli/test_cli_bench.py).
+HELD_FRACTION = 0.8
+
+
+def packing_note(start: float, end: float) -> str:
+    """How the column's packing held over a window, from its touching pairs per granule at the start and the end;
+    says how many it lost when they fell below :data:`HELD_FRACTION` (the rate then times a looser packing than the
+    scene's)."""
+    note = f"{start:.2f} -> {end:.2f} touching pairs per granule over the window"
+    if end < HELD_FRACTION * start:
+        note += f" (it lost {100.0 * (1.0 - end / start):.0f} % of them: a looser packing than the scene's)"
+    return note
 
 
 def bench_column(threads_list: list[int], steps: int, effects: bool = True, repeats: int = REPEATS) -> list[BenchEntry]:
@@ -134,11 +142,12 @@ def bench_column(threads_list: list[int], steps: int, effects: bool = True, repe
     settled = settled_column()
     simulations = [column_simulation(settled, threads) for threads in threads_list]
     n_particles = simulations[0].scene.n_particles
+    start = touching_pairs_per_particle(settled)
     walls, ends = _best_times(simulations, steps, repeats)
     entries = [
         BenchEntry(
             "column", "numba", threads, n_particles, steps, wall, steps * n_particles / wall,
-            note=_packing_note(settled, end),
+            note=packing_note(start, touching_pairs_per_particle(end)),
         )
         for threads, wall, end in zip(threads_list, walls, ends)
     ]
@@ -168,11 +177,12 @@ def _effect_costs(settled: Simulation, steps: int, repeats: int) -> list[BenchEn
     """
     simulations = [column_simulation(settled, 1, **changes) for changes in EFFECT_VARIANTS.values()]
     n_particles = settled.scene.n_particles
+    start = touching_pairs_per_particle(settled)
     walls, ends = _best_times(simulations, steps, repeats)
     return [
         BenchEntry(
             "column", "numba", 1, n_particles, steps, wall, steps * n_particles / wall,
-            note=f"{label}; {_packing_note(settled, end)}",
+            note=f"{label}; {packing_note(start, touching_pairs_per_particle(end))}",
         )
         for label, wall, end in zip(EFFECT_VARIANTS, walls, ends)
     ]

@@ -55,8 +55,20 @@ def packing(note: str) -> tuple[float, float]:
     held = note.split(";")[-1].strip()
     start, rest = held.split(" -> ")
     end, unit = rest.split(" ", 1)
-    assert unit == "touching pairs per granule over the window", note
+    assert unit.startswith("touching pairs per granule over the window"), note
     return float(start), float(end)
+
+
+def test_a_packing_that_came_apart_is_named_in_the_note():
+    """A window that ends with fewer than four fifths of its touching pairs says how many it lost and that it timed
+    a looser packing; one that holds them does not."""
+    from vppsim.bench import HELD_FRACTION, packing_note
+
+    assert "lost 98 % of them: a looser packing" in packing_note(1.19, 0.02)
+    assert "looser packing" in packing_note(1.0, 0.99 * HELD_FRACTION)
+    assert "looser packing" not in packing_note(1.19, 1.22)
+    assert "looser packing" not in packing_note(1.0, HELD_FRACTION)
+    assert packing(packing_note(1.19, 0.02)) == (1.19, 0.02)
 
 
 def test_every_column_entry_says_how_its_packing_held(bench_run):
@@ -125,7 +137,7 @@ def test_the_column_keeps_its_contacts_through_a_timed_window():
     """The column's windows time a packing in contact, the work the scene stands for: its touching pairs per
     granule stay above four fifths of the settled column's over a window of 1000 steps (at the λ = 0.2 of
     session 13 they fell from 1.19 to 0.11 within 750 steps)."""
-    from vppsim.bench import column_simulation, settled_column, touching_pairs_per_particle
+    from vppsim.bench import HELD_FRACTION, column_simulation, settled_column, touching_pairs_per_particle
 
     settled = settled_column()
     settled_pairs = touching_pairs_per_particle(settled)
@@ -135,4 +147,4 @@ def test_the_column_keeps_its_contacts_through_a_timed_window():
         sim.advance(250)
         touching.append(touching_pairs_per_particle(sim))
     assert settled_pairs > 0.5, settled_pairs  # a packing (1.07-1.32 seen over 20 000 steps), not a gas (0.1)
-    assert min(touching) > 0.8 * settled_pairs, (settled_pairs, touching)
+    assert min(touching) > HELD_FRACTION * settled_pairs, (settled_pairs, touching)
