@@ -137,26 +137,11 @@ def packing_note(start: float, end: float) -> str:
     return note
 
 
-def bench_column(threads_list: list[int], steps: int, effects: bool = True, repeats: int = REPEATS) -> list[BenchEntry]:
-    """Rates of the settled column for each thread count, then (``effects``) the cost of each effect on one thread."""
-    settled = settled_column()
-    simulations = [column_simulation(settled, threads) for threads in threads_list]
-    n_particles = simulations[0].scene.n_particles
-    start = touching_pairs_per_particle(settled)
-    walls, ends = _best_times(simulations, steps, repeats)
-    entries = [
-        BenchEntry(
-            "column", "numba", threads, n_particles, steps, wall, steps * n_particles / wall,
-            note=packing_note(start, touching_pairs_per_particle(end)),
-        )
-        for threads, wall, end in zip(threads_list, walls, ends)
-    ]
-    if effects:
-        entries.extend(_effect_costs(settled, steps, repeats))
-    return entries
-
-
-#: The column's effect variants of :func:`_effect_costs`: label, EffectSet fields switched.
+#: The column's effect variants (label, EffectSet fields switched), each timed on one thread from the settled
+#: packing with its history, as the column's own entries: where the packing holds, the difference in rate is that
+#: effect's cost. Without an effect the packing need not hold (without the cylinder, the damping or friction its
+#: nanometre overlaps open within a window, and open contacts cost less than touching ones), so each entry's note
+#: gives the touching pairs per granule at the window's start and end (:func:`packing_note`).
 EFFECT_VARIANTS: dict[str, dict[str, bool]] = {
     "all effects": {},
     "without friction": {"friction": False},
@@ -166,25 +151,23 @@ EFFECT_VARIANTS: dict[str, dict[str, bool]] = {
 }
 
 
-def _effect_costs(settled: Simulation, steps: int, repeats: int) -> list[BenchEntry]:
-    """The settled column with one effect switched off at a time (one thread, the settled history carried over, as
-    for the column's own entries): where the packing holds, the difference in rate is that effect's cost.
-
-    Without an effect the packing need not hold: without the cylinder, the damping or friction its nanometre
-    overlaps can open within a window, and open contacts cost less than touching ones. Each entry's note therefore
-    gives the touching pairs per granule at the window's start and end: a rate is that effect's cost only where
-    the two stay close to the "all effects" entry's.
-    """
-    simulations = [column_simulation(settled, 1, **changes) for changes in EFFECT_VARIANTS.values()]
+def bench_column(threads_list: list[int], steps: int, effects: bool = True, repeats: int = REPEATS) -> list[BenchEntry]:
+    """Rates of the settled column for each thread count, then (``effects``) of each of :data:`EFFECT_VARIANTS` on
+    one thread, all timed in turn; each note says how the packing held over the window."""
+    settled = settled_column()
+    variants = [(threads, "", {}) for threads in threads_list]
+    if effects:
+        variants += [(1, f"{label}; ", changes) for label, changes in EFFECT_VARIANTS.items()]
+    simulations = [column_simulation(settled, threads, **changes) for threads, _, changes in variants]
     n_particles = settled.scene.n_particles
     start = touching_pairs_per_particle(settled)
     walls, ends = _best_times(simulations, steps, repeats)
     return [
         BenchEntry(
-            "column", "numba", 1, n_particles, steps, wall, steps * n_particles / wall,
-            note=f"{label}; {packing_note(start, touching_pairs_per_particle(end))}",
+            "column", "numba", threads, n_particles, steps, wall, steps * n_particles / wall,
+            note=prefix + packing_note(start, touching_pairs_per_particle(end)),
         )
-        for label, wall, end in zip(EFFECT_VARIANTS, walls, ends)
+        for (threads, prefix, _), wall, end in zip(variants, walls, ends)
     ]
 
 

@@ -78,8 +78,8 @@ def test_every_column_entry_says_how_its_packing_held(bench_run):
     bench_document, _ = bench_run
     entries = bench_document["results"]
     for entry in entries:
-        start, end = packing(entry["note"])
-        assert start > 0.5 and end >= 0.0, entry["note"]
+        start, _ = packing(entry["note"])
+        assert start > 0.5, entry["note"]
     one_thread, all_effects = entries[0], entries[2]
     assert packing(one_thread["note"]) == packing(all_effects["note"])
 
