@@ -17,6 +17,7 @@ until it is removed.
 from __future__ import annotations
 
 import hashlib
+import types
 from collections.abc import Callable
 from pathlib import Path
 
@@ -58,3 +59,17 @@ def compile_variant(function: Callable, parallel: bool, **flags: bool):
     mode = "parallel" if parallel else "serial"
     function.__qualname__ = f"{function.__name__}__{tag}_{mode}_{ENGINE_SOURCE_DIGEST}"
     return numba.njit(cache=True, parallel=parallel, **KERNEL_OPTIONS)(function)
+
+
+def with_globals(function: Callable, kernels: dict[str, Callable]) -> Callable:
+    """``function`` with the compiled ``kernels`` among its globals, under their names.
+
+    A compiled function reaches the kernels it calls as globals of its own, not as closure cells: Numba keys a
+    closure's cache entry on its pickled cells, and a pickled dispatcher differs from process to process, so a
+    function closing over its kernels was compiled anew in every process (2-4 s per variant of the time loop).
+    Globals are frozen into the compiled code and stay out of the key; the flags in the cached name
+    (:func:`compile_variant`) tell the variants apart."""
+    return types.FunctionType(
+        function.__code__, {**function.__globals__, **kernels}, function.__name__, function.__defaults__,
+        function.__closure__,
+    )

@@ -1,8 +1,8 @@
 """The compiled time loop, specialised per EffectSet (an absent effect is compiled out, so it costs nothing).
 
 ``build_advance(effects)`` returns ``advance(bodies, pairs, sums, links, centres, walls, params, controls,
-max_steps, max_overlap_ratio) -> (steps_done, status, max_overlap)``; ``sums`` (chunks, N, 8) are the pair, link
-and wall kernels' per-chunk interaction sums (zero between calls). It runs many steps per call
+max_steps, max_overlap_ratio) -> (steps_done, status, max_overlap)``; ``sums`` (chunks, N, 8) are the interaction
+pass's per-chunk sums (zero between calls). It runs many steps per call
 and returns early when the neighbour list must be rebuilt or the overlap guard trips. Flags are closure
 constants (Numba prunes their dead branches); all values are arguments, so a sweep compiles once.
 """
@@ -12,17 +12,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import inspect
-import types
 
 import numba
 
 from vppsim.engine import driver
-from vppsim.engine.numba.compile import compile_variant
+from vppsim.engine.numba.compile import compile_variant, with_globals
 from vppsim.engine.numba.kernels.bodies import make_body_kernel
-from vppsim.engine.numba.kernels.contacts import make_pair_kernel
-from vppsim.engine.numba.kernels.links import make_link_kernel
-from vppsim.engine.numba.kernels.pressure import make_pressure_kernel
-from vppsim.engine.numba.kernels.walls import make_wall_kernel, pass_membrane
+from vppsim.engine.numba.kernels.interactions import make_interaction_kernel
+from vppsim.engine.numba.kernels.walls import pass_membrane
 from vppsim.scene.scene import EffectSet
 
 #: ``advance`` status codes
@@ -45,27 +42,21 @@ def build_advance(effects: EffectSet, parallel: bool = True):
 
     Serial kernels win on small scenes, where launching a parallel region costs more than the work in it.
     """
-    GRANULAR_CONTACT = effects.granular_contact
-    FOIL_LINKS = effects.foil_links
     PRESSURE = effects.pressure
     WALLS = effects.plane_walls or effects.cylinder_wall or effects.fill_tube
     FILL_MEMBRANE = effects.fill_membrane
     DRIVE = effects.drive
     flags = dataclasses.asdict(effects)
     kernels = {
-        "pair_forces": make_pair_kernel(**_subset(flags, make_pair_kernel), parallel=parallel),
-        "link_forces": make_link_kernel(**_subset(flags, make_link_kernel), parallel=parallel),
-        "pressure_forces": make_pressure_kernel(parallel),
-        "wall_forces": make_wall_kernel(**_subset(flags, make_wall_kernel), parallel=parallel),
+        "interaction_forces": make_interaction_kernel(**_subset(flags, make_interaction_kernel), parallel=parallel),
         "pass_membrane": pass_membrane,
         "advance_bodies": make_body_kernel(**_subset(flags, make_body_kernel), parallel=parallel),
         "ramp_pressure": numba.njit(cache=True)(driver.ramp_pressure),
         "drive_position": numba.njit(cache=True)(driver.drive_position),
     }
 
-    # pair_forces, link_forces, pressure_forces, wall_forces, pass_membrane, advance_bodies, ramp_pressure and
-    # drive_position below are the ``kernels``, given to the loop as its globals once it is defined (see the end of
-    # this function)
+    # interaction_forces, pass_membrane, advance_bodies, ramp_pressure and drive_position below are the ``kernels``,
+    # given to the loop as its globals once it is defined (see the end of this function)
     def advance(bodies, pairs, sums, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
         dt = params.time_step
         half_skin = 0.5 * params.skin
@@ -76,13 +67,9 @@ def build_advance(effects: EffectSet, parallel: bool = True):
             # the stored energies and the forces on bodies, links and wall contacts are read only between calls: the
             # last step writes them
             last_step = step == max_steps - 1
-            if GRANULAR_CONTACT:
-                max_overlap = pair_forces(bodies, pairs, sums, dt, last_step)
-            if FOIL_LINKS:
-                link_forces(bodies, links, sums, params, last_step)
+            p = 0.0
             if PRESSURE:
                 p = ramp_pressure(controls.pressure, controls.pressure_rate, controls.pressure_target, step, dt)
-                pressure_forces(bodies, centres, p)
             drive_velocity = 0.0
             if DRIVE:
                 amplitude = controls.drive_amplitude
@@ -93,10 +80,11 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                 drive_velocity = (
                     drive_position(phase + dt, amplitude, omega, ramp) - drive_position(phase, amplitude, omega, ramp)
                 ) / dt
-            if WALLS:
-                if FILL_MEMBRANE:
-                    pass_membrane(bodies.kind, bodies.entered, bodies.position, bodies.radius, controls.membrane_height)
-                max_overlap = max(max_overlap, wall_forces(bodies, walls, sums, params, drive_velocity, last_step))
+            if WALLS and FILL_MEMBRANE:
+                pass_membrane(bodies.kind, bodies.entered, bodies.position, bodies.radius, controls.membrane_height)
+            max_overlap = interaction_forces(
+                bodies, pairs, sums, links, centres, walls, params, p, drive_velocity, last_step
+            )
             shift_sq = advance_bodies(bodies, sums, centres, params, controls.gravity_z, drive_velocity, last_step)
             plate_moved_far = False
             if DRIVE:
@@ -114,11 +102,5 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                 return step + 1, REBUILD_NEIGHBOURS, max_overlap
         return max_steps, FINISHED, max_overlap
 
-    # The kernels reach the loop as globals of its own, not as closure cells: Numba keys a closure's cache entry
-    # on its pickled cells, and a pickled dispatcher differs from process to process, so a loop closing over
-    # the kernels was compiled anew in every process (2-4 s per EffectSet). Globals are frozen into the
-    # compiled code and stay out of the key; the flags in the cached name tell the variants apart.
-    advance = types.FunctionType(
-        advance.__code__, {**globals(), **kernels}, advance.__name__, advance.__defaults__, advance.__closure__
-    )
+    advance = with_globals(advance, kernels)
     return compile_variant(advance, False, kernels_parallel=parallel, **dataclasses.asdict(effects))

@@ -338,19 +338,18 @@ def _scatter(block, n, listed, owner, other, penetration, shear, last_normal, el
 
 
 @functools.lru_cache(maxsize=None)
-def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True):
-    """Return ``pair_forces(bodies, pairs, sums, dt, store_energy) -> max overlap ratio`` for the given effects
-    (EffectSet fields).
+def make_pair_chunk(friction: bool, hertz_mindlin: bool):
+    """Return ``pair_chunk(bodies, pairs, out, lo, hi, dt, store_energy) -> largest overlap ratio`` for the given
+    effects (EffectSet fields), compiled on its own: the interaction pass (kernels/interactions.py) calls it for
+    each chunk.
 
-    The pairs are cut into ``sums.shape[0]`` chunks of consecutive pairs, one per thread, at ``pairs.chunk_start``
-    (:func:`balanced_chunks`, fixed between list builds). A chunk adds
-    each touching pair's force, torque, slip and shear-kinematics work to both bodies' rows in its own layer
-    ``sums[chunk]`` (Newton's third law: one evaluation per pair, no gather); the body kernel adds the layers
-    in chunk order. Writes never race and every sum has a fixed order, so a thread count gives one result.
-    Per pair only the history (shear force, normal) and u_n are written, and the stored energy when
+    Pairs ``lo:hi`` of the list (one chunk, :func:`balanced_chunks`): each touching pair's force, torque, slip and
+    shear-kinematics work is added to both bodies' rows of the layer ``out`` (N, 8) (Newton's third law: one
+    evaluation per pair), its history (shear force, normal) and u_n written, and its stored energy when
     ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
+    Returns the chunk's largest overlap ratio u_n / min(r_i, r_j).
 
-    A chunk runs in blocks of up to :data:`PAIR_BLOCK` touching pairs: a scalar loop gathers their inputs (the
+    The chunk runs in blocks of up to :data:`PAIR_BLOCK` touching pairs: a scalar loop gathers their inputs (the
     indirect loads), the law runs on them as vectors, and a scalar loop scatters the results (the indirect adds),
     in pair order as before, so the forces, torques and histories are bit for bit those of a single loop (the
     stored energy and the shear-kinematics work may differ in the last bit: LLVM fuses their products otherwise).
@@ -364,7 +363,7 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
     FRICTION = friction
     HERTZ_MINDLIN = hertz_mindlin
 
-    def pair_forces(bodies, pairs, sums, dt, store_energy):
+    def pair_chunk(bodies, pairs, out, lo, hi, dt, store_energy):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
@@ -378,27 +377,19 @@ def make_pair_kernel(friction: bool, hertz_mindlin: bool, parallel: bool = True)
         last_normal = pairs.normal
         penetration = pairs.penetration
         elastic = pairs.elastic_energy
-        chunk_start = pairs.chunk_start
-        n_chunks = sums.shape[0]
-        max_overlap = 0.0
-        for chunk in numba.prange(n_chunks):
-            out = sums[chunk]
-            chunk_max = 0.0
-            block = np.empty((BLOCK_ROWS, PAIR_BLOCK))
-            listed = np.empty(PAIR_BLOCK, dtype=np.int64)
-            p = chunk_start[chunk]
-            hi = chunk_start[chunk + 1]
-            while p < hi:
-                n, p = _gather_touching(
-                    FRICTION, position, velocity, spin, radius, owner, other, normal_coefficient, shear_coefficient,
-                    tan_friction, shear, last_normal, penetration, elastic, p, hi, block, listed,
-                )
-                _pair_law(HERTZ_MINDLIN, FRICTION, block, n, dt)
-                chunk_max = _scatter(
-                    block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy,
-                    chunk_max,
-                )
-            max_overlap = max(max_overlap, chunk_max)
-        return max_overlap
+        chunk_max = 0.0
+        block = np.empty((BLOCK_ROWS, PAIR_BLOCK))
+        listed = np.empty(PAIR_BLOCK, dtype=np.int64)
+        p = lo
+        while p < hi:
+            n, p = _gather_touching(
+                FRICTION, position, velocity, spin, radius, owner, other, normal_coefficient, shear_coefficient,
+                tan_friction, shear, last_normal, penetration, elastic, p, hi, block, listed,
+            )
+            _pair_law(HERTZ_MINDLIN, FRICTION, block, n, dt)
+            chunk_max = _scatter(
+                block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy, chunk_max
+            )
+        return chunk_max
 
-    return compile_variant(pair_forces, parallel, friction=friction, hertz_mindlin=hertz_mindlin)
+    return compile_variant(pair_chunk, False, friction=friction, hertz_mindlin=hertz_mindlin)

@@ -130,19 +130,19 @@ def _link_law(bending, block, n, dt, kn_tension, kn_compression, ks, kr):
 
 
 @functools.lru_cache(maxsize=None)
-def make_link_kernel(foil_bending: bool, parallel: bool = True):
-    """Return ``link_forces(bodies, links, sums, params, store_outputs)``.
+def make_link_chunk(foil_bending: bool):
+    """Return ``link_chunk(bodies, links, params, out, lo, hi, store_outputs)`` for the given effect (the EffectSet
+    field), compiled on its own: the interaction pass (kernels/interactions.py) calls it for each chunk.
 
-    Like the pair kernel, the links are cut into ``sums.shape[0]`` fixed chunks; a chunk adds each link's
-    force, torque and shear-kinematics work to both particles' rows in its layer ``sums[chunk]`` and writes the
-    link's own history; no writes race. The outputs (force on the first particle, stored energy) are written
-    when ``store_outputs``: they are read only between calls, and the time loop asks for them on a call's last step.
-    A chunk runs in blocks of :data:`LINK_BLOCK` links: gathered, computed as vectors, scattered (the pair
-    kernel's scheme).
+    Links ``lo:hi``: each link's force, torque and shear-kinematics work is added to both particles' rows of the
+    layer ``out`` (N, 8), and the link's own history written; its outputs (force on the first particle, stored
+    energy) when ``store_outputs`` (read only between calls: the time loop asks for them on a call's last step). The
+    chunk runs in blocks of :data:`LINK_BLOCK` links: gathered, computed as vectors, scattered (the pair chunks'
+    scheme).
     """
     FOIL_BENDING = foil_bending
 
-    def link_forces(bodies, links, sums, params, store_outputs):
+    def link_chunk(bodies, links, params, out, lo, hi, store_outputs):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
@@ -161,42 +161,37 @@ def make_link_kernel(foil_bending: bool, parallel: bool = True):
         ks = params.link_shear_stiffness
         half_compliance = 0.5 / ks if ks > 0.0 else 0.0  # a scene without foil links has k_s = 0
         kr = params.link_bending_stiffness
-        n_links = first.shape[0]
-        n_chunks = sums.shape[0]
-        for chunk in numba.prange(n_chunks):
-            out = sums[chunk]
-            block = np.empty((BLOCK_ROWS, LINK_BLOCK))
-            hi = (chunk + 1) * n_links // n_chunks
-            for lo in range(chunk * n_links // n_chunks, hi, LINK_BLOCK):
-                n = min(LINK_BLOCK, hi - lo)
-                _gather_links(
-                    FOIL_BENDING, position, velocity, spin, radius, first, second, rest, shear, moment, last_normal,
-                    lo, n, block,
-                )
-                _link_law(FOIL_BENDING, block, n, dt, kn_tension, kn_compression, ks, kr)
-                for e in range(n):
-                    q = lo + e
-                    a = np.uint64(first[q])
-                    b = np.uint64(second[q])
-                    mx = 0.0
-                    my = 0.0
-                    mz = 0.0
+        block = np.empty((BLOCK_ROWS, LINK_BLOCK))
+        for start in range(lo, hi, LINK_BLOCK):
+            n = min(LINK_BLOCK, hi - start)
+            _gather_links(
+                FOIL_BENDING, position, velocity, spin, radius, first, second, rest, shear, moment, last_normal,
+                start, n, block,
+            )
+            _link_law(FOIL_BENDING, block, n, dt, kn_tension, kn_compression, ks, kr)
+            for e in range(n):
+                q = start + e
+                a = np.uint64(first[q])
+                b = np.uint64(second[q])
+                mx = 0.0
+                my = 0.0
+                mz = 0.0
+                if FOIL_BENDING:
+                    mx = block[MOMENT_X, e]
+                    my = block[MOMENT_Y, e]
+                    mz = block[MOMENT_Z, e]
+                    store_rows(moment, q, block, MOMENT_X, e)
+                scatter_interaction(block, e, q, a, b, shear, last_normal, out, 0.0, True, mx, my, mz)
+                if store_outputs:
+                    store_rows(force_out, q, block, FORCE_ON_FIRST_X, e)
+                    kn = block[STIFFNESS, e]
+                    un = block[OVERLAP, e]
+                    fsx = block[SHEAR_X, e]
+                    fsy = block[SHEAR_Y, e]
+                    fsz = block[SHEAR_Z, e]
+                    energy = 0.5 * kn * un * un + half_compliance * (fsx * fsx + fsy * fsy + fsz * fsz)
                     if FOIL_BENDING:
-                        mx = block[MOMENT_X, e]
-                        my = block[MOMENT_Y, e]
-                        mz = block[MOMENT_Z, e]
-                        store_rows(moment, q, block, MOMENT_X, e)
-                    scatter_interaction(block, e, q, a, b, shear, last_normal, out, 0.0, True, mx, my, mz)
-                    if store_outputs:
-                        store_rows(force_out, q, block, FORCE_ON_FIRST_X, e)
-                        kn = block[STIFFNESS, e]
-                        un = block[OVERLAP, e]
-                        fsx = block[SHEAR_X, e]
-                        fsy = block[SHEAR_Y, e]
-                        fsz = block[SHEAR_Z, e]
-                        energy = 0.5 * kn * un * un + half_compliance * (fsx * fsx + fsy * fsy + fsz * fsz)
-                        if FOIL_BENDING:
-                            energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
-                        elastic[q] = energy
+                        energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
+                    elastic[q] = energy
 
-    return compile_variant(link_forces, parallel, foil_bending=foil_bending)
+    return compile_variant(link_chunk, False, foil_bending=foil_bending)

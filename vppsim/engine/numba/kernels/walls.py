@@ -106,25 +106,20 @@ def _clear_contact(force, shear, elastic, a, w):
 
 
 @functools.lru_cache(maxsize=None)
-def make_wall_kernel(
-    plane_walls: bool,
-    cylinder_wall: bool,
-    fill_tube: bool,
-    friction: bool,
-    hertz_mindlin: bool,
-    drive: bool,
-    parallel: bool = True,
+def make_wall_chunk(
+    plane_walls: bool, cylinder_wall: bool, fill_tube: bool, friction: bool, hertz_mindlin: bool, drive: bool
 ):
-    """Return ``wall_forces(bodies, walls, sums, params, drive_velocity, store_outputs) -> largest overlap ratio``
-    for the given effects (EffectSet fields).
+    """Return ``wall_chunk(bodies, walls, params, out, lo, hi, drive_velocity, store_outputs) -> largest overlap
+    ratio`` for the given effects (EffectSet fields), compiled on its own: the interaction pass
+    (kernels/interactions.py) calls it for each chunk.
 
-    The particles of the particle-wall list are cut into ``sums.shape[0]`` fixed chunks; a chunk adds each touching
-    contact of its particles to their rows in its layer ``sums[chunk]`` (no writes race: a particle is in one
-    chunk), in candidate order. Each contact keeps its shear history and u_n; its force and stored energy (read only
-    between calls) are written when ``store_outputs``. A contact that opens, or whose wall is switched off (a plane
-    not active, the membrane for a particle that has not passed it: foil spheres never do), clears its slots
-    whenever that happens. A driven plate's force on a particle does work on it: the drive's, booked in that
-    particle's ``drive_work``.
+    The wall contacts of the particle-wall list's particles ``lo:hi``: each touching contact's force, torque, slip
+    and shear-kinematics work is added to its particle's row of the layer ``out`` (N, 8), in candidate order (a
+    particle is in one chunk, so no writes race). Each contact keeps its shear history and u_n; its force and stored
+    energy (read only between calls) are written when ``store_outputs``. A contact that opens, or whose wall is
+    switched off (a plane not active, the membrane for a particle that has not passed it: foil spheres never do),
+    clears its slots whenever that happens. A driven plate's force on a particle does work on it: the drive's, booked
+    in that particle's ``drive_work``.
     """
     PLANE_WALLS = plane_walls
     CYLINDER = cylinder_wall or fill_tube  # the fill tube is a cylinder wall that touches granules only
@@ -132,7 +127,7 @@ def make_wall_kernel(
     HERTZ_MINDLIN = hertz_mindlin
     DRIVE = drive
 
-    def wall_forces(bodies, walls, sums, params, drive_velocity, store_outputs):
+    def wall_chunk(bodies, walls, params, out, lo, hi, drive_velocity, store_outputs):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
@@ -156,127 +151,119 @@ def make_wall_kernel(
         normal_coefficient = walls.candidate_normal_coefficient
         shear_coefficient = walls.candidate_shear_coefficient
         candidate_tan = walls.candidate_tan_friction
-        n_planes = wall_point.shape[0]
-        n_particles = wall_particle.shape[0]
-        n_chunks = sums.shape[0]
         dt = params.time_step
-        # each chunk's largest overlap ratio in its own slot: as a reduction variable of the prange, Numba's parfor
-        # pass fails on this loop nest ("unexpected cycle in lookup()")
-        chunk_max_overlap = np.zeros(n_chunks)
-        for chunk in numba.prange(n_chunks):
-            out = sums[chunk]
-            chunk_max = 0.0
-            for m in range(chunk * n_particles // n_chunks, (chunk + 1) * n_particles // n_chunks):
-                a = wall_particle[m]
-                ra = radius[a]
-                plate_fz = 0.0  # force of driven plates on this particle (z), for the drive work
-                for k in range(candidate_start[m], candidate_start[m + 1]):
-                    w = candidate_wall[k]
-                    if w < n_planes:
-                        if not PLANE_WALLS:
-                            continue
-                        if wall_active[w] == 0 or (wall_is_membrane[w] != 0 and entered[a] == 0):
-                            if wall_penetration[a, w] > 0.0:  # else the slots are already zero
-                                _clear_contact(wall_force, wall_shear, wall_elastic, a, w)
-                                wall_penetration[a, w] = -1.0
-                            continue
-                        gap = (
-                            (position[a, 0] - wall_point[w, 0]) * wall_normal[w, 0]
-                            + (position[a, 1] - wall_point[w, 1]) * wall_normal[w, 1]
-                            + (position[a, 2] - wall_point[w, 2]) * wall_normal[w, 2]
-                        )
-                        nx = -wall_normal[w, 0]
-                        ny = -wall_normal[w, 1]
-                        nz = -wall_normal[w, 2]
-                        wall_vz = drive_velocity if (DRIVE and wall_motion[w] == DRIVEN) else 0.0
-                    else:
-                        if not CYLINDER:
-                            continue
-                        rxy = math.sqrt(position[a, 0] ** 2 + position[a, 1] ** 2)
-                        gap = cyl[0] - rxy
-                        if rxy > 0.0:
-                            nx = position[a, 0] / rxy
-                            ny = position[a, 1] / rxy
-                        else:
-                            nx = 1.0
-                            ny = 0.0
-                        nz = 0.0
-                        wall_vz = 0.0
-                    un = ra - gap
-                    if un <= 0.0:
+        n_planes = wall_point.shape[0]
+        chunk_max = 0.0
+        for m in range(lo, hi):
+            a = wall_particle[m]
+            ra = radius[a]
+            plate_fz = 0.0  # force of driven plates on this particle (z), for the drive work
+            for k in range(candidate_start[m], candidate_start[m + 1]):
+                w = candidate_wall[k]
+                if w < n_planes:
+                    if not PLANE_WALLS:
+                        continue
+                    if wall_active[w] == 0 or (wall_is_membrane[w] != 0 and entered[a] == 0):
                         if wall_penetration[a, w] > 0.0:  # else the slots are already zero
                             _clear_contact(wall_force, wall_shear, wall_elastic, a, w)
-                        wall_penetration[a, w] = un
+                            wall_penetration[a, w] = -1.0
                         continue
-                    chunk_max = max(chunk_max, un / ra)
-                    rotated_x = 0.0
-                    rotated_y = 0.0
-                    rotated_z = 0.0
-                    vtx = 0.0
-                    vty = 0.0
-                    vtz = 0.0
-                    alpha = 1.0
-                    if FRICTION:
-                        # Yade's Ig2_Wall_Sphere_ScGeom avoids ratcheting too: translation x 2R/(2R - u_n)
-                        alpha = 2.0 * ra / (2.0 * ra - un)
-                        ox = wall_last_normal[a, w, 0]
-                        oy = wall_last_normal[a, w, 1]
-                        oz = wall_last_normal[a, w, 2]
-                        twist = 0.5 * dt * (ox * spin[a, 0] + oy * spin[a, 1] + oz * spin[a, 2])
-                        rotated_x, rotated_y, rotated_z = rotate_shear(
-                            wall_shear[a, w, 0], wall_shear[a, w, 1], wall_shear[a, w, 2], ox, oy, oz, nx, ny, nz, twist
-                        )
-                        vx = -alpha * velocity[a, 0] - ra * (spin[a, 1] * nz - spin[a, 2] * ny)
-                        vy = -alpha * velocity[a, 1] - ra * (spin[a, 2] * nx - spin[a, 0] * nz)
-                        vz = alpha * (wall_vz - velocity[a, 2]) - ra * (spin[a, 0] * ny - spin[a, 1] * nx)
-                        vn = vx * nx + vy * ny + vz * nz
-                        vtx = vx - vn * nx
-                        vty = vy - vn * ny
-                        vtz = vz - vn * nz
-                    normal_force, fsx, fsy, fsz, slip, energy = contact_force(
-                        HERTZ_MINDLIN, FRICTION, un, normal_coefficient[k], shear_coefficient[k], candidate_tan[k],
-                        rotated_x, rotated_y, rotated_z, vtx, vty, vtz, dt,
+                    gap = (
+                        (position[a, 0] - wall_point[w, 0]) * wall_normal[w, 0]
+                        + (position[a, 1] - wall_point[w, 1]) * wall_normal[w, 1]
+                        + (position[a, 2] - wall_point[w, 2]) * wall_normal[w, 2]
                     )
-                    work = 0.0
-                    if FRICTION:
-                        # the particle is body a, the wall body b (velocity wall_vz along z, no spin); the whole
-                        # work goes to the particle (a wall is not a body)
-                        work = shear_kinematics_work(
-                            alpha, un, -velocity[a, 0], -velocity[a, 1], wall_vz - velocity[a, 2],
-                            spin[a, 0], spin[a, 1], spin[a, 2], nx, ny, nz,
-                            rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
-                        )
-                    wall_shear[a, w, 0] = fsx
-                    wall_shear[a, w, 1] = fsy
-                    wall_shear[a, w, 2] = fsz
-                    wall_last_normal[a, w, 0] = nx
-                    wall_last_normal[a, w, 1] = ny
-                    wall_last_normal[a, w, 2] = nz
-                    wfx = -(normal_force * nx + fsx)
-                    wfy = -(normal_force * ny + fsy)
-                    wfz = -(normal_force * nz + fsz)
+                    nx = -wall_normal[w, 0]
+                    ny = -wall_normal[w, 1]
+                    nz = -wall_normal[w, 2]
+                    wall_vz = drive_velocity if (DRIVE and wall_motion[w] == DRIVEN) else 0.0
+                else:
+                    if not CYLINDER:
+                        continue
+                    rxy = math.sqrt(position[a, 0] ** 2 + position[a, 1] ** 2)
+                    gap = cyl[0] - rxy
+                    if rxy > 0.0:
+                        nx = position[a, 0] / rxy
+                        ny = position[a, 1] / rxy
+                    else:
+                        nx = 1.0
+                        ny = 0.0
+                    nz = 0.0
+                    wall_vz = 0.0
+                un = ra - gap
+                if un <= 0.0:
+                    if wall_penetration[a, w] > 0.0:  # else the slots are already zero
+                        _clear_contact(wall_force, wall_shear, wall_elastic, a, w)
                     wall_penetration[a, w] = un
-                    if store_outputs:
-                        wall_force[a, w, 0] = wfx
-                        wall_force[a, w, 1] = wfy
-                        wall_force[a, w, 2] = wfz
-                        wall_elastic[a, w] = energy
-                    arm = ra - 0.5 * un
-                    add_to_row(
-                        out, a, wfx, wfy, wfz,
-                        arm * (ny * wfz - nz * wfy), arm * (nz * wfx - nx * wfz), arm * (nx * wfy - ny * wfx),
-                        slip, work,
+                    continue
+                chunk_max = max(chunk_max, un / ra)
+                rotated_x = 0.0
+                rotated_y = 0.0
+                rotated_z = 0.0
+                vtx = 0.0
+                vty = 0.0
+                vtz = 0.0
+                alpha = 1.0
+                if FRICTION:
+                    # Yade's Ig2_Wall_Sphere_ScGeom avoids ratcheting too: translation x 2R/(2R - u_n)
+                    alpha = 2.0 * ra / (2.0 * ra - un)
+                    ox = wall_last_normal[a, w, 0]
+                    oy = wall_last_normal[a, w, 1]
+                    oz = wall_last_normal[a, w, 2]
+                    twist = 0.5 * dt * (ox * spin[a, 0] + oy * spin[a, 1] + oz * spin[a, 2])
+                    rotated_x, rotated_y, rotated_z = rotate_shear(
+                        wall_shear[a, w, 0], wall_shear[a, w, 1], wall_shear[a, w, 2], ox, oy, oz, nx, ny, nz, twist
                     )
-                    if DRIVE and w < n_planes and wall_motion[w] == DRIVEN:
-                        plate_fz += wfz
-                if DRIVE and plate_fz != 0.0:
-                    drive_work[a] += plate_fz * drive_velocity * dt
-            chunk_max_overlap[chunk] = chunk_max
-        return chunk_max_overlap.max()
+                    vx = -alpha * velocity[a, 0] - ra * (spin[a, 1] * nz - spin[a, 2] * ny)
+                    vy = -alpha * velocity[a, 1] - ra * (spin[a, 2] * nx - spin[a, 0] * nz)
+                    vz = alpha * (wall_vz - velocity[a, 2]) - ra * (spin[a, 0] * ny - spin[a, 1] * nx)
+                    vn = vx * nx + vy * ny + vz * nz
+                    vtx = vx - vn * nx
+                    vty = vy - vn * ny
+                    vtz = vz - vn * nz
+                normal_force, fsx, fsy, fsz, slip, energy = contact_force(
+                    HERTZ_MINDLIN, FRICTION, un, normal_coefficient[k], shear_coefficient[k], candidate_tan[k],
+                    rotated_x, rotated_y, rotated_z, vtx, vty, vtz, dt,
+                )
+                work = 0.0
+                if FRICTION:
+                    # the particle is body a, the wall body b (velocity wall_vz along z, no spin); the whole
+                    # work goes to the particle (a wall is not a body)
+                    work = shear_kinematics_work(
+                        alpha, un, -velocity[a, 0], -velocity[a, 1], wall_vz - velocity[a, 2],
+                        spin[a, 0], spin[a, 1], spin[a, 2], nx, ny, nz,
+                        rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
+                    )
+                wall_shear[a, w, 0] = fsx
+                wall_shear[a, w, 1] = fsy
+                wall_shear[a, w, 2] = fsz
+                wall_last_normal[a, w, 0] = nx
+                wall_last_normal[a, w, 1] = ny
+                wall_last_normal[a, w, 2] = nz
+                wfx = -(normal_force * nx + fsx)
+                wfy = -(normal_force * ny + fsy)
+                wfz = -(normal_force * nz + fsz)
+                wall_penetration[a, w] = un
+                if store_outputs:
+                    wall_force[a, w, 0] = wfx
+                    wall_force[a, w, 1] = wfy
+                    wall_force[a, w, 2] = wfz
+                    wall_elastic[a, w] = energy
+                arm = ra - 0.5 * un
+                add_to_row(
+                    out, a, wfx, wfy, wfz,
+                    arm * (ny * wfz - nz * wfy), arm * (nz * wfx - nx * wfz), arm * (nx * wfy - ny * wfx),
+                    slip, work,
+                )
+                if DRIVE and w < n_planes and wall_motion[w] == DRIVEN:
+                    plate_fz += wfz
+            if DRIVE and plate_fz != 0.0:
+                drive_work[a] += plate_fz * drive_velocity * dt
+        return chunk_max
 
     return compile_variant(
-        wall_forces,
-        parallel,
+        wall_chunk,
+        False,
         plane_walls=plane_walls,
         cylinder_wall=cylinder_wall,
         fill_tube=fill_tube,

@@ -1,0 +1,110 @@
+"""The interaction pass of a step: pairs, foil links, pressure and wall contacts in one parallel region.
+
+Each of the ``sums.shape[0]`` chunks (one per thread) runs its share of all four: its pairs (at
+``pairs.chunk_start``, balanced by cost), its run of links, of pressure centres and of particle-wall particles,
+adding into its own layer ``sums[chunk]`` of the interaction sums in that order; the body kernel then adds the
+layers in chunk order. A layer receives the same adds in the same order as when the four ran as passes of their
+own, so the results are bit for bit those of separate passes, at every thread count.
+
+Why one region: on two threads the four passes spent a step's barriers waiting for the slower thread of each, and
+the smaller passes (pressure, walls) were short enough for the launch itself to count; in one region a thread's
+shares of all four add up before the one barrier.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numba
+import numpy as np
+
+from vppsim.engine.numba.compile import compile_variant, with_globals
+from vppsim.engine.numba.kernels.contacts import make_pair_chunk
+from vppsim.engine.numba.kernels.links import make_link_chunk
+from vppsim.engine.numba.kernels.pressure import pressure_chunk
+from vppsim.engine.numba.kernels.walls import make_wall_chunk
+
+
+@functools.lru_cache(maxsize=None)
+def make_interaction_kernel(
+    granular_contact: bool,
+    friction: bool,
+    hertz_mindlin: bool,
+    foil_links: bool,
+    foil_bending: bool,
+    pressure: bool,
+    plane_walls: bool,
+    cylinder_wall: bool,
+    fill_tube: bool,
+    drive: bool,
+    parallel: bool = True,
+):
+    """Return ``interaction_forces(bodies, pairs, sums, links, centres, walls, params, pressure, drive_velocity,
+    store_outputs) -> largest overlap ratio`` of the pairs and wall contacts, for the given effects (each flag is
+    the EffectSet field of that name; an absent effect is compiled out).
+
+    ``pressure`` is the step's underpressure [Pa], ``drive_velocity`` the driven plates' velocity [m/s];
+    ``store_outputs``: write the outputs read only between calls (stored energies, link and wall forces), which the
+    time loop asks for on a call's last step.
+    """
+    GRANULAR_CONTACT = granular_contact
+    FOIL_LINKS = foil_links
+    PRESSURE = pressure
+    WALLS = plane_walls or cylinder_wall or fill_tube
+    kernels = {
+        "pair_chunk": make_pair_chunk(friction, hertz_mindlin),
+        "link_chunk": make_link_chunk(foil_bending),
+        "pressure_chunk": pressure_chunk,
+        "wall_chunk": make_wall_chunk(plane_walls, cylinder_wall, fill_tube, friction, hertz_mindlin, drive),
+    }
+
+    # pair_chunk, link_chunk, pressure_chunk and wall_chunk below are the ``kernels``, given to the pass as its
+    # globals (compile.with_globals)
+    def interaction_forces(bodies, pairs, sums, links, centres, walls, params, pressure, drive_velocity, store_outputs):
+        chunk_start = pairs.chunk_start
+        n_links = links.first.shape[0]
+        n_centres = centres.centre.shape[0]
+        n_wall_particles = walls.candidate_particle.shape[0]
+        n_chunks = sums.shape[0]
+        # each chunk's largest overlap ratio in its own slot: as a reduction variable of the prange, Numba's parfor
+        # pass fails on the wall chunk's loop nest ("unexpected cycle in lookup()")
+        chunk_max_overlap = np.zeros(n_chunks)
+        for chunk in numba.prange(n_chunks):
+            out = sums[chunk]
+            largest = 0.0
+            if GRANULAR_CONTACT:
+                largest = pair_chunk(
+                    bodies, pairs, out, chunk_start[chunk], chunk_start[chunk + 1], params.time_step, store_outputs
+                )
+            if FOIL_LINKS:
+                link_chunk(
+                    bodies, links, params, out, chunk * n_links // n_chunks, (chunk + 1) * n_links // n_chunks,
+                    store_outputs,
+                )
+            if PRESSURE:
+                pressure_chunk(
+                    bodies, centres, chunk * n_centres // n_chunks, (chunk + 1) * n_centres // n_chunks, pressure
+                )
+            if WALLS:
+                wall_largest = wall_chunk(
+                    bodies, walls, params, out, chunk * n_wall_particles // n_chunks,
+                    (chunk + 1) * n_wall_particles // n_chunks, drive_velocity, store_outputs,
+                )
+                largest = max(largest, wall_largest)
+            chunk_max_overlap[chunk] = largest
+        return chunk_max_overlap.max()
+
+    return compile_variant(
+        with_globals(interaction_forces, kernels),
+        parallel,
+        granular_contact=granular_contact,
+        friction=friction,
+        hertz_mindlin=hertz_mindlin,
+        foil_links=foil_links,
+        foil_bending=foil_bending,
+        pressure=pressure,
+        plane_walls=plane_walls,
+        cylinder_wall=cylinder_wall,
+        fill_tube=fill_tube,
+        drive=drive,
+    )
