@@ -192,3 +192,44 @@ def test_pair_chunks_cover_the_list_in_runs_of_equal_cost(n_chunks):
     chunk_costs = np.array([cost[lo:hi].sum() for lo, hi in zip(bounds[:-1], bounds[1:])])
     assert np.all(np.abs(chunk_costs - cost.sum() / n_chunks) <= 1.0)
     assert np.array_equal(balanced_chunks(np.zeros(0), n_chunks), np.zeros(n_chunks + 1, dtype=np.int64))
+
+
+def test_near_pairs_are_the_pairs_that_can_touch(scenes):
+    """The near pairs of each chunk (contacts.make_near_pairs) are its pairs that touch, hold a history (u_n > 0
+    at their last evaluation) or lie within the margin, in list order; serial and parallel alike."""
+    from vppsim.engine.numba.kernels.contacts import balanced_chunks, make_near_pairs
+
+    sim = scenes.simulation(frictional_box(scenes), time_step(scenes), local_damping=0.3, max_overlap_ratio=0.3)
+    sim.advance(600)
+    b = sim.bodies
+    margin = 0.05 * scenes.RADIUS
+    gap = np.linalg.norm(b.position[sim.pairs.other] - b.position[sim.pairs.owner], axis=1) - 2 * scenes.RADIUS
+    expected = (gap < margin) | (sim.pairs.penetration > 0.0)
+    assert 0 < np.count_nonzero(sim.pairs.penetration > 0.0) < np.count_nonzero(expected) < expected.shape[0]
+    for n_chunks, parallel in ((1, False), (3, True)):
+        pairs = sim.pairs._replace(chunk_start=balanced_chunks(sim.pairs.penetration, n_chunks))
+        near = np.full(pairs.other.shape[0], -1, dtype=np.int64)
+        near_end = np.empty(n_chunks, dtype=np.int64)
+        make_near_pairs(parallel)(b, pairs, near, near_end, margin)
+        for chunk in range(n_chunks):
+            lo, hi = pairs.chunk_start[chunk], pairs.chunk_start[chunk + 1]
+            assert np.array_equal(near[lo : near_end[chunk]], lo + np.flatnonzero(expected[lo:hi]))
+
+
+def test_near_pairs_follow_the_bodies_within_a_call(scenes):
+    """A skin so large that the list is never rebuilt, and one call of 2000 steps: the very same run as 2000 calls
+    of one step each, whose near pairs are gathered afresh at every step. Within the long call they are gathered
+    again whenever the bodies may have closed their margin (the thrown box moves a margin in a few dozen steps),
+    so no contact is missed."""
+    scene, dt = frictional_box(scenes), time_step(scenes)
+    whole = scenes.simulation(scene, dt, local_damping=0.3, skin=20 * scenes.RADIUS, max_overlap_ratio=0.3)
+    stepped = scenes.simulation(scene, dt, local_damping=0.3, skin=20 * scenes.RADIUS, max_overlap_ratio=0.3)
+    whole.advance(2000)
+    contact_steps = 0  # contacts summed over the steps
+    for _ in range(2000):
+        stepped.advance(1)
+        contact_steps += stepped.contact_count()
+    print(f"{contact_steps} contact-steps")
+    assert whole.neighbour_builds == stepped.neighbour_builds == 1
+    assert contact_steps > 2_000
+    assert_identical(whole, stepped)

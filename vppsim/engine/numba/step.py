@@ -12,12 +12,17 @@ from __future__ import annotations
 import dataclasses
 import functools
 import inspect
+import math
 
 import numba
+import numpy as np
 
 from vppsim.engine import driver
 from vppsim.engine.numba.compile import compile_variant, with_globals
 from vppsim.engine.numba.kernels.bodies import make_body_kernel
+from vppsim.engine.numba.kernels.contacts import (
+    NEAR_GATHER_STEPS, NEAR_MARGIN_FLOOR, NEAR_MARGIN_USED, make_near_pairs,
+)
 from vppsim.engine.numba.kernels.interactions import make_interaction_kernel
 from vppsim.engine.numba.kernels.walls import pass_membrane
 from vppsim.scene.scene import EffectSet
@@ -42,6 +47,7 @@ def build_advance(effects: EffectSet, parallel: bool = True):
 
     Serial kernels win on small scenes, where launching a parallel region costs more than the work in it.
     """
+    GRANULAR_CONTACT = effects.granular_contact
     PRESSURE = effects.pressure
     WALLS = effects.plane_walls or effects.cylinder_wall or effects.fill_tube
     FILL_MEMBRANE = effects.fill_membrane
@@ -49,19 +55,30 @@ def build_advance(effects: EffectSet, parallel: bool = True):
     flags = dataclasses.asdict(effects)
     kernels = {
         "interaction_forces": make_interaction_kernel(**_subset(flags, make_interaction_kernel), parallel=parallel),
+        "near_pairs": make_near_pairs(parallel),
         "pass_membrane": pass_membrane,
         "advance_bodies": make_body_kernel(**_subset(flags, make_body_kernel), parallel=parallel),
         "ramp_pressure": numba.njit(cache=True)(driver.ramp_pressure),
         "drive_position": numba.njit(cache=True)(driver.drive_position),
     }
 
-    # interaction_forces, pass_membrane, advance_bodies, ramp_pressure and drive_position below are the ``kernels``,
-    # given to the loop as its globals once it is defined (see the end of this function)
+    # interaction_forces, near_pairs, pass_membrane, advance_bodies, ramp_pressure and drive_position below are the
+    # ``kernels``, given to the loop as its globals (compile.with_globals)
     def advance(bodies, pairs, sums, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
         dt = params.time_step
         half_skin = 0.5 * params.skin
         half_skin_sq = half_skin * half_skin
         max_overlap = 0.0
+        # the near pairs (contacts.make_near_pairs), gathered at the start of every call and whenever the bodies may
+        # have used up their margin since (``drift``: the sum over steps of the largest speed times dt)
+        smallest_margin = NEAR_MARGIN_FLOOR * params.skin
+        near_margin = smallest_margin
+        near = np.empty(pairs.other.shape[0], dtype=np.int64)
+        near_end = np.empty(sums.shape[0], dtype=np.int64)
+        drift = 0.0
+        steps_since_gathering = 0
+        if GRANULAR_CONTACT:
+            near_pairs(bodies, pairs, near, near_end, near_margin)
         for step in range(max_steps):
             t = controls.time + step * dt
             # the stored energies and the forces on bodies, links and wall contacts are read only between calls: the
@@ -83,9 +100,21 @@ def build_advance(effects: EffectSet, parallel: bool = True):
             if WALLS and FILL_MEMBRANE:
                 pass_membrane(bodies.kind, bodies.entered, bodies.position, bodies.radius, controls.membrane_height)
             max_overlap = interaction_forces(
-                bodies, pairs, sums, links, centres, walls, params, p, drive_velocity, last_step
+                bodies, pairs, near, near_end, sums, links, centres, walls, params, p, drive_velocity, last_step
             )
-            shift_sq = advance_bodies(bodies, sums, centres, params, controls.gravity_z, drive_velocity, last_step)
+            shift_sq, speed_sq = advance_bodies(
+                bodies, sums, centres, params, controls.gravity_z, drive_velocity, last_step
+            )
+            if GRANULAR_CONTACT:
+                # a driven body moves at the drive's speed
+                drift += math.sqrt(max(speed_sq, drive_velocity * drive_velocity)) * dt
+                steps_since_gathering += 1
+                if 2.0 * drift > NEAR_MARGIN_USED * near_margin:
+                    wanted = 2.0 * drift / steps_since_gathering * NEAR_GATHER_STEPS / NEAR_MARGIN_USED
+                    near_margin = min(max(wanted, smallest_margin), params.skin)
+                    near_pairs(bodies, pairs, near, near_end, near_margin)
+                    drift = 0.0
+                    steps_since_gathering = 0
             plate_moved_far = False
             if DRIVE:
                 plate_points = walls.point

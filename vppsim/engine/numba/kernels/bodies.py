@@ -52,9 +52,10 @@ def make_body_kernel(
     drive: bool,
     parallel: bool = True,
 ):
-    """Return ``advance_bodies(bodies, sums, centres, params, gravity_z, drive_velocity, store_outputs) -> largest
-    squared displacement since the last neighbour-list build`` for the given effects (each flag is the EffectSet
-    field of that name).
+    """Return ``advance_bodies(bodies, sums, centres, params, gravity_z, drive_velocity, store_outputs) -> (largest
+    squared displacement since the last neighbour-list build, largest squared speed of a free body)`` for the given
+    effects (each flag is the EffectSet field of that name; the speed is computed with granular contact only, for
+    the near pairs of contacts.make_near_pairs, else 0).
 
     ``sums`` (chunks, N, 8) holds what the pair, link and wall kernels added per chunk (kernels/contacts.py); each
     body adds its rows in chunk order and clears them. Each body's force and torque are read only between calls
@@ -62,6 +63,7 @@ def make_body_kernel(
     """
     # a scene with none of these has no interaction sums to add
     INTERACTIONS = granular_contact or foil_links or plane_walls or cylinder_wall or fill_tube
+    GRANULAR_CONTACT = granular_contact
     PRESSURE = pressure
     GRAVITY = gravity
     LOCAL_DAMPING = local_damping
@@ -90,6 +92,7 @@ def make_body_kernel(
         dt = params.time_step
         lam = params.local_damping
         max_shift_sq = 0.0
+        max_speed_sq = 0.0
         for a in numba.prange(position.shape[0]):
             fx = 0.0
             fy = 0.0
@@ -170,6 +173,8 @@ def make_body_kernel(
                 position[a, 0] += dxs
                 position[a, 1] += dys
                 position[a, 2] += dzs
+                if GRANULAR_CONTACT:
+                    max_speed_sq = max(max_speed_sq, vx * vx + vy * vy + vz * vz)
                 if GRAVITY:
                     gravity_work[a] += mass[a] * weight_ratio[a] * gravity_z * dzs
                 if PRESSURE:
@@ -210,7 +215,7 @@ def make_body_kernel(
             sy = position[a, 1] - reference[a, 1]
             sz = position[a, 2] - reference[a, 2]
             max_shift_sq = max(max_shift_sq, sx * sx + sy * sy + sz * sz)
-        return max_shift_sq
+        return max_shift_sq, max_speed_sq
 
     return compile_variant(
         advance_bodies,

@@ -233,13 +233,14 @@ def scatter_interaction(block, e, q, a, b, shear, last_normal, out, slip_each, w
 @numba.njit(inline="always", cache=True)
 def _gather_touching(
     friction, position, velocity, spin, radius, owner, other, normal_coefficient, shear_coefficient, tan_friction,
-    shear, last_normal, penetration, elastic, p, hi, block, listed,
+    shear, last_normal, penetration, elastic, near, k, hi, block, listed,
 ):
-    """Load the touching pairs from ``p`` on (until ``hi`` or a full block) into ``block``'s input rows and their
-    indices into ``listed``; a pair that just separated loses its history here. Returns (pairs in the block, the
-    next pair to look at)."""
+    """Load the touching pairs among ``near[k:hi]`` (pair indices, :func:`near_pairs`; until ``hi`` or a full
+    block) into ``block``'s input rows and their indices into ``listed``; a pair that just separated loses its history
+    here. Returns (pairs in the block, the next entry of ``near`` to look at)."""
     n = 0
-    while p < hi and n < PAIR_BLOCK:
+    while k < hi and n < PAIR_BLOCK:
+        p = near[k]
         # unsigned body indices: no fix-up for negative indices at every access (see the link kernel)
         i = np.uint64(owner[p])
         j = np.uint64(other[p])
@@ -259,7 +260,7 @@ def _gather_touching(
                 shear[p, 1] = 0.0
                 shear[p, 2] = 0.0
                 elastic[p] = 0.0
-            p += 1
+            k += 1
             continue
         listed[n] = p
         block[BRANCH_X, n] = dx
@@ -274,8 +275,8 @@ def _gather_touching(
         if friction:
             gather_motion(block, n, velocity, spin, i, j, ri, rj, shear, last_normal, p)
         n += 1
-        p += 1
-    return n, p
+        k += 1
+    return n, k
 
 
 @numba.njit(inline="always", cache=True)
@@ -339,11 +340,12 @@ def _scatter(block, n, listed, owner, other, penetration, shear, last_normal, el
 
 @functools.lru_cache(maxsize=None)
 def make_pair_chunk(friction: bool, hertz_mindlin: bool):
-    """Return ``pair_chunk(bodies, pairs, out, lo, hi, dt, store_energy) -> largest overlap ratio`` for the given
-    effects (EffectSet fields), compiled on its own: the interaction pass (kernels/interactions.py) calls it for
+    """Return ``pair_chunk(bodies, pairs, near, out, lo, hi, dt, store_energy) -> largest overlap ratio`` for the
+    given effects (EffectSet fields), compiled on its own: the interaction pass (kernels/interactions.py) calls it for
     each chunk.
 
-    Pairs ``lo:hi`` of the list (one chunk, :func:`balanced_chunks`): each touching pair's force, torque, slip and
+    The pairs ``near[lo:hi]`` (one chunk's near pairs, :func:`near_pairs`: every pair of the chunk that can touch in
+    this step, in list order): each touching pair's force, torque, slip and
     shear-kinematics work is added to both bodies' rows of the layer ``out`` (N, 8) (Newton's third law: one
     evaluation per pair), its history (shear force, normal) and u_n written, and its stored energy when
     ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
@@ -363,7 +365,7 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
     FRICTION = friction
     HERTZ_MINDLIN = hertz_mindlin
 
-    def pair_chunk(bodies, pairs, out, lo, hi, dt, store_energy):
+    def pair_chunk(bodies, pairs, near, out, lo, hi, dt, store_energy):
         position = bodies.position
         velocity = bodies.velocity
         spin = bodies.angular_velocity
@@ -380,11 +382,11 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
         chunk_max = 0.0
         block = np.empty((BLOCK_ROWS, PAIR_BLOCK))
         listed = np.empty(PAIR_BLOCK, dtype=np.int64)
-        p = lo
-        while p < hi:
-            n, p = _gather_touching(
+        k = lo
+        while k < hi:
+            n, k = _gather_touching(
                 FRICTION, position, velocity, spin, radius, owner, other, normal_coefficient, shear_coefficient,
-                tan_friction, shear, last_normal, penetration, elastic, p, hi, block, listed,
+                tan_friction, shear, last_normal, penetration, elastic, near, k, hi, block, listed,
             )
             _pair_law(HERTZ_MINDLIN, FRICTION, block, n, dt)
             chunk_max = _scatter(
@@ -393,3 +395,58 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
         return chunk_max
 
     return compile_variant(pair_chunk, False, friction=friction, hertz_mindlin=hertz_mindlin)
+
+
+#: Smallest margin of the near pairs, as a fraction of the Verlet skin (see :func:`make_near_pairs`): the margin of a
+#: call's first gathering, and the floor of the later ones.
+NEAR_MARGIN_FLOOR = 0.01
+
+#: The margin of each later gathering is what the bodies, at the speed they had since the one before, would use up in
+#: this many steps (at most the skin): a slow packing gets a thin margin, so few pairs that do not touch, and a fast
+#: one a wide margin, so few gatherings. Measured on the bench column (gathered every few hundred steps) and the
+#: Table-1 drive (every few dozen): a fixed margin of 0.02 skin gave 1.11x and 0.96x (one thread), 0.1 skin 1.03x and
+#: 1.02x.
+NEAR_GATHER_STEPS = 50
+
+#: The near pairs are gathered anew once the bodies may have closed this fraction of the margin (a margin against
+#: rounding: a gap computed at the gathering is left positive by the bound).
+NEAR_MARGIN_USED = 0.9
+
+
+@functools.lru_cache(maxsize=None)
+def make_near_pairs(parallel: bool):
+    """Return ``near_pairs(bodies, pairs, near, near_end, margin)``: for each chunk ``c`` of the pair list, the
+    indices of its pairs that touch or hold a history (u_n > 0 at their last evaluation) or whose gap is below
+    ``margin`` [m] now, in list order, into ``near[chunk_start[c]:near_end[c]]`` (``near`` (P,) int64, ``near_end``
+    (chunks,) int64).
+
+    Why: a Verlet list holds every pair within the skin, and in a dense packing most of them do not touch (the
+    bench column lists 28 468 pairs of which 12 000 touch) but sit in no order a branch predictor learns, so the
+    pair kernel paid more for the pairs it skipped than the skipping saves. Between gatherings the bodies move by at
+    most the sum over steps of the largest speed times dt (the time loop keeps it); while twice that stays below
+    the margin, a pair left out cannot close its gap, so the pair kernel over the near pairs adds the same forces in
+    the same order as over the whole list: the results are the same to the last bit.
+    """
+
+    def near_pairs(bodies, pairs, near, near_end, margin):
+        position = bodies.position
+        radius = bodies.radius
+        owner = pairs.owner
+        other = pairs.other
+        penetration = pairs.penetration
+        chunk_start = pairs.chunk_start
+        for chunk in numba.prange(near_end.shape[0]):
+            k = chunk_start[chunk]
+            for p in range(chunk_start[chunk], chunk_start[chunk + 1]):
+                i = np.uint64(owner[p])
+                j = np.uint64(other[p])
+                dx = position[j, 0] - position[i, 0]
+                dy = position[j, 1] - position[i, 1]
+                dz = position[j, 2] - position[i, 2]
+                reach = radius[i] + radius[j] + margin
+                # no branch: about half the pairs are near, in no order a predictor learns
+                near[k] = p
+                k += (dx * dx + dy * dy + dz * dz < reach * reach) | (penetration[p] > 0.0)
+            near_end[chunk] = k
+
+    return compile_variant(near_pairs, parallel)

@@ -39,10 +39,11 @@ def make_interaction_kernel(
     drive: bool,
     parallel: bool = True,
 ):
-    """Return ``interaction_forces(bodies, pairs, sums, links, centres, walls, params, pressure, drive_velocity,
-    store_outputs) -> largest overlap ratio`` of the pairs and wall contacts, for the given effects (each flag is
-    the EffectSet field of that name; an absent effect is compiled out).
+    """Return ``interaction_forces(bodies, pairs, near, near_end, sums, links, centres, walls, params, pressure,
+    drive_velocity, store_outputs) -> largest overlap ratio`` of the pairs and wall contacts, for the given effects
+    (each flag is the EffectSet field of that name; an absent effect is compiled out).
 
+    ``near``, ``near_end``: the pairs that can touch in this step, chunk by chunk (contacts.make_near_pairs).
     ``pressure`` is the step's underpressure [Pa], ``drive_velocity`` the driven plates' velocity [m/s];
     ``store_outputs``: write the outputs read only between calls (stored energies, link and wall forces), which the
     time loop asks for on a call's last step.
@@ -60,7 +61,9 @@ def make_interaction_kernel(
 
     # pair_chunk, link_chunk, pressure_chunk and wall_chunk below are the ``kernels``, given to the pass as its
     # globals (compile.with_globals)
-    def interaction_forces(bodies, pairs, sums, links, centres, walls, params, pressure, drive_velocity, store_outputs):
+    def interaction_forces(
+        bodies, pairs, near, near_end, sums, links, centres, walls, params, pressure, drive_velocity, store_outputs
+    ):
         chunk_start = pairs.chunk_start
         n_links = links.first.shape[0]
         n_centres = centres.centre.shape[0]
@@ -74,7 +77,7 @@ def make_interaction_kernel(
             largest = 0.0
             if GRANULAR_CONTACT:
                 largest = pair_chunk(
-                    bodies, pairs, out, chunk_start[chunk], chunk_start[chunk + 1], params.time_step, store_outputs
+                    bodies, pairs, near, out, chunk_start[chunk], near_end[chunk], params.time_step, store_outputs
                 )
             if FOIL_LINKS:
                 link_chunk(
