@@ -215,15 +215,20 @@ def test_a_killed_driver_leaves_only_unfinished_runs_for_the_rerun(tmp_path):
 
 
 def test_workers_load_their_compiled_kernels_from_their_own_cache_slot(tmp_path):
-    """A second sweep on warm slots writes no Numba cache index: every worker loaded, none compiled.
+    """A second sweep on warm slots writes no new Numba cache index: every worker loaded, none compiled.
 
+    An index the second sweep holds is one the first wrote, where it was or copied from another slot by the seeding
+    (which keeps a copy's time stamp, and copies the newer of two slots' entries: where the in-tree cache lacked an
+    entry, both workers of the first sweep compiled it, a moment apart); a compile would write a new stamp.
     The slots live under the test's own root: the machine-wide default root is shared with whatever else runs
     sweeps at the same time (other test workers), whose workers may hold the lowest slots.
     """
     cache_root = tmp_path / "numba-workers"
     _sweep(tmp_path / "warm-up", TWO_PRESSURES, cache_root=cache_root)
     indexes = sorted(cache_root.glob("slot-*/**/*.nbi"))
-    assert any("pair_forces" in path.name for path in indexes)
-    written = {path: path.stat().st_mtime_ns for path in indexes}
+    assert any("pair_chunk" in path.name for path in indexes)
+    written = {path.stat().st_mtime_ns for path in indexes}
     _sweep(tmp_path / "again", TWO_PRESSURES, cache_root=cache_root)
-    assert {path: path.stat().st_mtime_ns for path in sorted(cache_root.glob("slot-*/**/*.nbi"))} == written
+    again = {path: path.stat().st_mtime_ns for path in sorted(cache_root.glob("slot-*/**/*.nbi"))}
+    assert set(again) >= set(indexes)
+    assert {path: stamp for path, stamp in again.items() if stamp not in written} == {}

@@ -235,7 +235,7 @@ def _gather_touching(
     friction, position, velocity, spin, radius, owner, other, normal_coefficient, shear_coefficient, tan_friction,
     shear, last_normal, penetration, elastic, near, k, hi, block, listed,
 ):
-    """Load the touching pairs among ``near[k:hi]`` (pair indices, :func:`near_pairs`; until ``hi`` or a full
+    """Load the touching pairs among ``near[k:hi]`` (pair indices, :func:`make_near_pairs`; until ``hi`` or a full
     block) into ``block``'s input rows and their indices into ``listed``; a pair that just separated loses its history
     here. Returns (pairs in the block, the next entry of ``near`` to look at)."""
     n = 0
@@ -344,7 +344,7 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
     given effects (EffectSet fields), compiled on its own: the interaction pass (kernels/interactions.py) calls it for
     each chunk.
 
-    The pairs ``near[lo:hi]`` (one chunk's near pairs, :func:`near_pairs`: every pair of the chunk that can touch in
+    The pairs ``near[lo:hi]`` (one chunk's near pairs, :func:`make_near_pairs`: every pair of the chunk that can touch in
     this step, in list order): each touching pair's force, torque, slip and
     shear-kinematics work is added to both bodies' rows of the layer ``out`` (N, 8) (Newton's third law: one
     evaluation per pair), its history (shear force, normal) and u_n written, and its stored energy when
@@ -403,9 +403,9 @@ NEAR_MARGIN_FLOOR = 0.01
 
 #: The margin of each later gathering is what the bodies, at the speed they had since the one before, would use up in
 #: this many steps (at most the skin): a slow packing gets a thin margin, so few pairs that do not touch, and a fast
-#: one a wide margin, so few gatherings. Measured on the bench column (gathered every few hundred steps) and the
-#: Table-1 drive (every few dozen): a fixed margin of 0.02 skin gave 1.11x and 0.96x (one thread), 0.1 skin 1.03x and
-#: 1.02x.
+#: one a wide margin, so few gatherings. Measured on the bench column (its fastest granule moves about 1e-9 m a step)
+#: and the Table-1 drive (4e-8 m): a fixed margin of 0.02 skin gave 1.11x and 0.96x (one thread, side by side with
+#: the whole list), 0.1 skin 1.03x and 1.02x.
 NEAR_GATHER_STEPS = 50
 
 #: The near pairs are gathered anew once the bodies may have closed this fraction of the margin (a margin against
@@ -420,9 +420,9 @@ def make_near_pairs(parallel: bool):
     ``margin`` [m] now, in list order, into ``near[chunk_start[c]:near_end[c]]`` (``near`` (P,) int64, ``near_end``
     (chunks,) int64).
 
-    Why: a Verlet list holds every pair within the skin, and in a dense packing most of them do not touch (the
-    bench column lists 28 468 pairs of which 12 000 touch) but sit in no order a branch predictor learns, so the
-    pair kernel paid more for the pairs it skipped than the skipping saves. Between gatherings the bodies move by at
+    Why: a Verlet list holds every pair within the skin, and in a dense packing most of them do not touch: the
+    bench column lists 28 468 pairs of which 12 000 touch, and its pair kernel took 640-681 us a step over the list
+    against 409-411 us over the touching pairs alone (session 15). Between gatherings the bodies move by at
     most the sum over steps of the largest speed times dt (the time loop keeps it); while twice that stays below
     the margin, a pair left out cannot close its gap, so the pair kernel over the near pairs adds the same forces in
     the same order as over the whole list: the results are the same to the last bit.

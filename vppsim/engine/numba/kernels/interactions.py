@@ -6,9 +6,11 @@ adding into its own layer ``sums[chunk]`` of the interaction sums in that order;
 layers in chunk order. A layer receives the same adds in the same order as when the four ran as passes of their
 own, so the results are bit for bit those of separate passes, at every thread count.
 
-Why one region: on two threads the four passes spent a step's barriers waiting for the slower thread of each, and
-the smaller passes (pressure, walls) were short enough for the launch itself to count; in one region a thread's
-shares of all four add up before the one barrier.
+One region instead of four passes: one barrier a step before the body pass, and a thread's shares of all four add
+up before it. Measured side by side with the four passes (12 rounds): the bench column 1.09× on one thread, the
+Table-1 drive 1.03×, both 1.00× on two threads (so the barriers were not what two threads lose). Each chunk's
+share is a function compiled on its own, not inlined: in one function the four made LLVM give up on the loops'
+optimisations (the pairs ran 1.5× slower).
 """
 
 from __future__ import annotations
