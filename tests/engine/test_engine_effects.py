@@ -28,7 +28,7 @@ import pytest
 
 from vppsim.engine.numba import state as engine_state
 from vppsim.engine.numba.compile import ENGINE_SOURCE_DIGEST, compile_variant
-from vppsim.engine.numba.kernels.pressure import make_pressure_kernel
+from vppsim.engine.numba.kernels.pressure import pressure_chunk
 from vppsim.engine.numba.step import build_advance
 from vppsim.scene.scene import CylinderWall
 
@@ -153,9 +153,10 @@ def flat_patch(foil_radius, columns, rows, rotation):
     return positions, np.array(centres, dtype=np.int32), np.array(neighbours, dtype=np.int32)
 
 
-@pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
-def test_pressure_alone_gives_p_times_area(scenes, parallel):
-    """Eqs 3–5 on a flat, tilted patch: each |A_j| = 16 r², Σ F = −p Σ A = −p · C · 16 r² · n̂ (1e-12)."""
+@pytest.mark.parametrize("n_chunks", [1, 3])
+def test_pressure_alone_gives_p_times_area(scenes, n_chunks):
+    """Eqs 3–5 on a flat, tilted patch: each |A_j| = 16 r², Σ F = −p Σ A = −p · C · 16 r² · n̂ (1e-12); the centres
+    in one chunk or cut into three, as the interaction pass cuts them between threads."""
     foil_radius, pressure = 2.5e-4, 6.0e4
     angle = 0.7
     axis = np.array([1.0, -2.0, 0.5]) / math.sqrt(5.25)
@@ -166,7 +167,9 @@ def test_pressure_alone_gives_p_times_area(scenes, parallel):
     patch = engine_state.PressureCentres(
         centre=centres, neighbours=neighbours, area=np.zeros((len(centres), 3)), force=np.zeros((len(centres), 3))
     )
-    make_pressure_kernel(parallel)(bodies, patch, pressure)
+    for chunk in range(n_chunks):
+        lo, hi = chunk * len(centres) // n_chunks, (chunk + 1) * len(centres) // n_chunks
+        pressure_chunk(bodies, patch, lo, hi, pressure)
     normal = rotation @ np.array([0.0, 0.0, 1.0])
     cell = 16.0 * foil_radius**2
     np.testing.assert_allclose(patch.area, np.tile(cell * normal, (len(centres), 1)), rtol=0, atol=1e-12 * cell)

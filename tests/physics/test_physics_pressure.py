@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from vppsim.engine.numba import state as engine_state
-from vppsim.engine.numba.kernels.pressure import make_pressure_kernel
+from vppsim.engine.numba.kernels.pressure import pressure_chunk
 from vppsim.engine.numba.simulation import Simulation
 from vppsim.scene.build import build_scene
 from vppsim.spec.study import StudySpec
@@ -67,11 +67,15 @@ def expected_resultant_ratio(n_kfc: int) -> float:
     return 1.0 / (2.0 * math.cos(math.pi / n_kfc) * (n_kfc // 2))
 
 
-def kernel_forces(scene, parallel: bool) -> np.ndarray:
-    """F_j (C, 3) [N] from the engine's pressure kernel on the scene's initial positions at UNDERPRESSURE."""
+def kernel_forces(scene, n_chunks: int) -> np.ndarray:
+    """F_j (C, 3) [N] from the engine's pressure chunks on the scene's initial positions at UNDERPRESSURE, the
+    centres cut into ``n_chunks`` runs as the interaction pass cuts them between threads."""
     bodies = engine_state.make_bodies(scene)
     centres = engine_state.make_pressure_centres(scene)
-    make_pressure_kernel(parallel)(bodies, centres, UNDERPRESSURE)
+    n_centres = centres.centre.shape[0]
+    for chunk in range(n_chunks):
+        lo, hi = chunk * n_centres // n_chunks, (chunk + 1) * n_centres // n_chunks
+        pressure_chunk(bodies, centres, lo, hi, UNDERPRESSURE)
     return centres.force.copy()
 
 
@@ -83,10 +87,10 @@ def test_table1_lattice_counts(table1_scene):
     assert centre_cell_height(table1_scene) == pytest.approx(0.048, rel=1e-12)
 
 
-@pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
-def test_pressure_magnitudes_sum_to_p_times_lateral_area(table1_scene, parallel):
+@pytest.mark.parametrize("n_chunks", [1, 3])
+def test_pressure_magnitudes_sum_to_p_times_lateral_area(table1_scene, n_chunks):
     """Σ|F_j| = p 2π s_rm h within 2 % (measured 0.99158, the seam's 1/n_kfc), and equal to the closed form (1e-9)."""
-    forces = kernel_forces(table1_scene, parallel)
+    forces = kernel_forces(table1_scene, n_chunks)
     magnitude_sum = float(np.linalg.norm(forces, axis=1).sum())
     ratio = magnitude_sum / (UNDERPRESSURE * lateral_area(table1_scene))
     assert abs(ratio - 1.0) < 0.02
@@ -103,7 +107,7 @@ def test_pressure_magnitudes_sum_to_p_times_lateral_area(table1_scene, parallel)
 
 def test_pressure_resultant_is_the_seam_half_cell(table1_scene):
     """|Σ F_j| / Σ|F_j| = 1/(2 cos(φ/2) ⌊n/2⌋) = 0.8067 % (bound 1 %): half a cell's force per row, towards the seam."""
-    forces = kernel_forces(table1_scene, parallel=False)
+    forces = kernel_forces(table1_scene, 1)
     resultant = forces.sum(axis=0)
     magnitude_sum = float(np.linalg.norm(forces, axis=1).sum())
     relative = float(np.linalg.norm(resultant)) / magnitude_sum

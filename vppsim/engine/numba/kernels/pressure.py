@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import functools
-
 import numba
 
-from vppsim.engine.numba.compile import KERNEL_OPTIONS, compile_variant
+from vppsim.engine.numba.compile import KERNEL_OPTIONS
 
 
 @numba.njit(inline="always", cache=True)
@@ -46,7 +44,7 @@ def _centre_force(position, centre, neighbours, area, force, c, pressure):
 @numba.njit(cache=True, **KERNEL_OPTIONS)
 def pressure_chunk(bodies, centres, lo, hi, pressure):
     """The pressure forces of centres ``lo:hi``, compiled on its own: the interaction pass (kernels/interactions.py)
-    calls it for each chunk."""
+    calls it for each chunk of the centres (``centres``: state.PressureCentres, ``bodies``: state.Bodies)."""
     position = bodies.position
     centre = centres.centre
     neighbours = centres.neighbours
@@ -54,20 +52,3 @@ def pressure_chunk(bodies, centres, lo, hi, pressure):
     force = centres.force
     for c in range(lo, hi):
         _centre_force(position, centre, neighbours, area, force, c, pressure)
-
-
-@functools.lru_cache(maxsize=None)
-def make_pressure_kernel(parallel: bool = True):
-    """Return ``pressure_forces(bodies, centres, pressure)``: every centre's F_j = -p A_j (serial or prange over
-    centres), the same arithmetic as the interaction pass's pressure chunks, on its own."""
-
-    def pressure_forces(bodies, centres, pressure):
-        position = bodies.position
-        centre = centres.centre
-        neighbours = centres.neighbours
-        area = centres.area
-        force = centres.force
-        for c in numba.prange(centre.shape[0]):
-            _centre_force(position, centre, neighbours, area, force, c, pressure)
-
-    return compile_variant(pressure_forces, parallel)
