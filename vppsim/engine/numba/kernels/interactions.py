@@ -20,7 +20,7 @@ import functools
 import numba
 import numpy as np
 
-from vppsim.engine.numba.compile import compile_variant, with_globals
+from vppsim.engine.numba.compile import KERNEL_OPTIONS, compile_variant, with_globals
 from vppsim.engine.numba.kernels.contacts import make_pair_chunk
 from vppsim.engine.numba.kernels.links import make_link_chunk
 from vppsim.engine.numba.kernels.pressure import pressure_chunk
@@ -99,8 +99,15 @@ def make_interaction_kernel(
             chunk_max_overlap[chunk] = largest
         return chunk_max_overlap.max()
 
+    interaction_forces = with_globals(interaction_forces, kernels)
+    if not parallel:
+        # Numba inlines the serial pass into the time loop (its prange a plain loop), so the loop calls the chunks
+        # itself: a compiled layer of its own would optimise and emit the chunks' code once more (Numba links a
+        # callee's whole module into its caller's and optimises the two together), about 3 s of a cold compile per
+        # variant of the loop
+        return numba.njit(inline="always", **KERNEL_OPTIONS)(interaction_forces)
     return compile_variant(
-        with_globals(interaction_forces, kernels),
+        interaction_forces,
         parallel,
         granular_contact=granular_contact,
         friction=friction,
