@@ -218,8 +218,8 @@ class NumbaPort:
     def granule_kinetic_energy(self) -> float:
         b = self.sim.bodies
         granules = b.kind == ParticleKind.GRANULE
-        v_sq = np.einsum("ij,ij->i", b.velocity[granules], b.velocity[granules])
-        return float(0.5 * np.dot(b.mass[granules], v_sq))
+        # einsum, not np.dot: see Simulation.kinetic_energy
+        return float(0.5 * np.einsum("i,ij,ij->", b.mass[granules], b.velocity[granules], b.velocity[granules]))
 
     def snapshot(self) -> dict:
         """The particle state now: positions, velocities, radii, kinds, per-particle friction work, contacts."""

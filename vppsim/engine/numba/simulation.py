@@ -305,12 +305,17 @@ class Simulation:
         return self.bodies.motion == Motion.FREE
 
     def kinetic_energy(self) -> float:
-        """Translational + rotational kinetic energy of the free bodies (J)."""
+        """Translational + rotational kinetic energy of the free bodies (J).
+
+        Summed with einsum, not ``np.dot``: a dot product over more than 10 000 elements wakes OpenBLAS's own
+        threads, which then spin for about 0.1 s on the cores the engine's threads run on (two-thread windows of the
+        Table-1 drive at 0.8x the rate with OPENBLAS_NUM_THREADS=1), and their split of the sum depends on the
+        machine's core count."""
         b = self.bodies
         free = self.free_mask()
-        v_sq = np.einsum("ij,ij->i", b.velocity[free], b.velocity[free])
-        w_sq = np.einsum("ij,ij->i", b.angular_velocity[free], b.angular_velocity[free])
-        return float(0.5 * np.dot(b.mass[free], v_sq) + 0.5 * np.dot(b.inertia[free], w_sq))
+        translational = np.einsum("i,ij,ij->", b.mass[free], b.velocity[free], b.velocity[free])
+        rotational = np.einsum("i,ij,ij->", b.inertia[free], b.angular_velocity[free], b.angular_velocity[free])
+        return float(0.5 * translational + 0.5 * rotational)
 
     def link_elastic_energy(self) -> float:
         """Energy stored in the foil links (J), as evaluated in the last step."""
