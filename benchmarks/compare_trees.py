@@ -1,6 +1,7 @@
 """Engine throughput of two source trees, side by side, window by window.
 
     python benchmarks/compare_trees.py OLD_TREE NEW_TREE [--rounds 12] [--steps 1000] [--entries table1-drive:2,...]
+        [--pause 0.3]
 
 Each tree runs in a long-lived process of its own (``PYTHONPATH`` = the tree) that builds the bench entries
 once — the column and the Table-1 drive, on 1 and 2 threads (vppsim/bench.py) — and then times one window of
@@ -9,6 +10,10 @@ alternates the two processes window by window (which goes first swaps every roun
 spells of a noisy machine: on the 2-core AMD EPYC of sessions 5-6 one window varies by up to 40 % from minute to
 minute, and two runs of ``vppsim bench`` one after the other compare spells, not trees. Reported per entry: each
 tree's best rate and the median and quartiles of the paired ratios new/old (rate), which a slow spell cannot bias.
+Between windows the driver waits ``--pause`` seconds: threads that one process's window leaves spinning must not
+run beside the other's next window (a tree that calls ``np.dot`` over more than 10 000 elements, as trees before
+8b0e7a8 did, leaves OpenBLAS's threads spinning for about 0.1 s after each window, and the other tree's two-thread
+window after it ran at about 0.8x its rate).
 
 A tree needs a vppsim/bench.py with ``settled_column``, ``column_simulation`` and ``table1_drive`` (for an older
 tree, copy this tree's bench.py into it, and for one older than the table1-drive scene its npz and
@@ -54,7 +59,8 @@ def serve(steps: int, entries: tuple[tuple[str, int], ...]) -> None:
 
 
 def compare(
-    old_tree: Path, new_tree: Path, rounds: int, steps: int, entries: tuple[tuple[str, int], ...] = ENTRIES
+    old_tree: Path, new_tree: Path, rounds: int, steps: int, entries: tuple[tuple[str, int], ...] = ENTRIES,
+    pause: float = 0.3,
 ) -> list[dict]:
     """Run both servers and alternate their windows; per entry, the best rates and the paired ratios."""
     servers = {}
@@ -78,6 +84,7 @@ def compare(
         order = ("old", "new") if round_index % 2 == 0 else ("new", "old")
         for k in range(len(entries)):
             for label in order:
+                time.sleep(pause)
                 servers[label].stdin.write(f"{k}\n")
                 servers[label].stdin.flush()
                 walls[(label, k)].append(float(servers[label].stdout.readline()))
@@ -118,6 +125,7 @@ def main() -> None:
         "--entries", type=_entries, default=ENTRIES,
         help="scene:threads, comma-separated (default: column and table1-drive on 1 and 2 threads)",
     )
+    parser.add_argument("--pause", type=float, default=0.3, help="seconds between windows")
     parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     arguments = parser.parse_args()
     if arguments.serve:
@@ -125,7 +133,10 @@ def main() -> None:
         return
     if arguments.old_tree is None or arguments.new_tree is None:
         parser.error("give the old and the new tree")
-    for row in compare(arguments.old_tree, arguments.new_tree, arguments.rounds, arguments.steps, arguments.entries):
+    rows = compare(
+        arguments.old_tree, arguments.new_tree, arguments.rounds, arguments.steps, arguments.entries, arguments.pause
+    )
+    for row in rows:
         print(
             f"{row['scene']:<13} {row['threads']} thread(s): old {row['old_rate']:.3g}, new {row['new_rate']:.3g} "
             f"particle-steps/s (best windows); new/old median {row['median_ratio']:.2f} "
