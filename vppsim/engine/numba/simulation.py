@@ -309,7 +309,7 @@ class Simulation:
 
         Summed with einsum, not ``np.dot``: a dot product over more than 10 000 elements wakes OpenBLAS's own
         threads, which then spin for about 0.1 s on the cores the engine's threads run on (two-thread windows of the
-        Table-1 drive at 0.8x the rate with OPENBLAS_NUM_THREADS=1), and their split of the sum depends on the
+        Table-1 drive ran at about half the rate they reach without), and their split of the sum depends on the
         machine's core count."""
         b = self.bodies
         free = self.free_mask()

@@ -103,7 +103,7 @@ def make_interaction_kernel(
     if not parallel:
         # Numba inlines the serial pass into the time loop (its prange a plain loop), so the loop calls the chunks
         # itself: a compiled layer of its own would optimise and emit the chunks' code once more (Numba links a
-        # callee's whole module into its caller's and optimises the two together), about 3 s of a cold compile per
+        # callee's whole module into its caller's and optimises the two together), about 2.7 s of a cold compile per
         # variant of the loop
         return numba.njit(inline="always", **KERNEL_OPTIONS)(interaction_forces)
     return compile_variant(
