@@ -153,8 +153,8 @@ def test_neighbour_list_is_a_sorted_half_list(scenes):
 
 
 def test_a_list_of_mixed_radii_is_the_brute_force_half_list(scenes):
-    """With radii that differ (the cells are sized by the largest reach, so a small particle scans cells far wider
-    than its own reach) the list is still exactly the pairs within r_i + r_j + skin, the shear history of a pair
+    """With radii that differ (the cells are r_min + r_max + skin wide, so a small particle searches one cell either
+    side and a large one two) the list is still exactly the pairs within r_i + r_j + skin, the shear history of a pair
     present in the old list is carried, and a new pair starts without one."""
     from vppsim.engine.numba.neighbours import build_pairs
 
@@ -174,6 +174,25 @@ def test_a_list_of_mixed_radii_is_the_brute_force_half_list(scenes):
     for p, key in enumerate(zip(owner.tolist(), other.tolist())):
         expected = old.shear_force[old_rows[key]] if key in old_rows else np.zeros(3)
         assert np.array_equal(pairs.shear_force[p], expected), key
+
+
+@pytest.mark.parametrize("row_capacity", [0, 1, 3])
+def test_rows_longer_than_their_room_are_found_by_a_second_search(scenes, row_capacity):
+    """A search with room for fewer pairs a row than the longest row holds gives the very list a search with room
+    to spare gives (its second search, sized by the longest row), in a dense packing of two radii."""
+    from vppsim.engine.numba.neighbours import _build
+
+    scene, dt = settling_column(scenes)
+    sim = scenes.simulation(scene, dt, local_damping=0.3)
+    sim.advance(10)
+    b = sim.bodies
+    b.radius[::4] *= 0.4
+    args = (b.position, b.radius, b.motion, sim.links.partners, sim.params.skin)
+    roomy = _build(*args, 64)
+    assert 3 < int(np.diff(roomy[0]).max()) < 64
+    tight = _build(*args, row_capacity)
+    for expected, got in zip(roomy, tight):
+        assert np.array_equal(expected, got)
 
 
 @pytest.mark.parametrize("n_chunks", [1, 2, 3, 8])

@@ -1,7 +1,9 @@
 """Neighbour search: a cell list builds a Verlet half list (i < j) within r_i + r_j + skin.
 
-The list is rebuilt when a particle has moved more than skin/2 since the last build; buffers are sized by a
-count pass, so no pair is ever dropped. Shear history survives a rebuild by matching (i, j) in the old rows.
+The list is rebuilt when a particle has moved more than skin/2 since the last build; one search fills rows
+with room for the previous list's longest and a quarter more, and a row that outgrows it sends the search round
+once more with room for it, so no pair is ever dropped. Shear history survives a rebuild by matching (i, j) in the
+old rows.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ FREE = 0
 
 @numba.njit(cache=True)
 def _cell_grid(position, cell_size, max_cells):
-    """Cell coordinates of every particle on a grid covering the bounding box (capped in total cells)."""
+    """Cell coordinates of every particle on a grid covering the bounding box, of cells ``cell_size`` m wide or
+    wider (capped at ``max_cells`` cells in total): (cell (N,), coords (N, 3), dims (3,), the cells' width [m])."""
     n = position.shape[0]
     low = np.empty(3)
     high = np.empty(3)
@@ -45,7 +48,7 @@ def _cell_grid(position, cell_size, max_cells):
             c = int(math.floor((position[i, d] - low[d]) / size))
             coords[i, d] = min(max(c, 0), dims[d] - 1)
         cell[i] = (coords[i, 0] * dims[1] + coords[i, 1]) * dims[2] + coords[i, 2]
-    return cell, coords, dims
+    return cell, coords, dims, size
 
 
 @numba.njit(cache=True)
@@ -76,52 +79,66 @@ def _excluded(i, j, motion, partners):
 
 
 @numba.njit(parallel=True, cache=True)
-def _count_and_fill(position, radius, motion, partners, skin, cell_start, cell_members, coords, dims, row_start, other, fill):
+def _search(
+    position, radius, motion, partners, skin, cell_start, cell_members, coords, dims, cell_size, found, row_length
+):
+    """Every i's partners j > i within r_i + r_j + skin: the first ``found.shape[1]`` of them into ``found[i]`` (in
+    the cells' order), how many there are in all into ``row_length[i]``. Particle i searches the cells within
+    r_i + r_max + skin of its own, ``ceil(that / cell_size)`` either side along each axis: one for the smallest
+    particles when the cells are r_min + r_max + skin wide, two for larger ones."""
     n = position.shape[0]
+    capacity = found.shape[1]
+    largest = radius.max()
     for i in numba.prange(n):
         count = 0
-        base = row_start[i] if fill else 0
-        for ox in range(-1, 2):
+        # two particles in cells k apart along an axis are more than (k - 1) cell widths apart
+        span = int(math.ceil((radius[i] + largest + skin) / cell_size))
+        for ox in range(-span, span + 1):
             cx = coords[i, 0] + ox
             if cx < 0 or cx >= dims[0]:
                 continue
-            for oy in range(-1, 2):
+            for oy in range(-span, span + 1):
                 cy = coords[i, 1] + oy
                 if cy < 0 or cy >= dims[1]:
                     continue
-                for oz in range(-1, 2):
-                    cz = coords[i, 2] + oz
-                    if cz < 0 or cz >= dims[2]:
+                # the cells along z of one (x, y) column are consecutive in the grid's order, so their members are
+                # one run of cell_members: one loop over a strip of cells, not one per cell
+                column = (cx * dims[1] + cy) * dims[2]
+                first = column + max(coords[i, 2] - span, 0)
+                last = column + min(coords[i, 2] + span, dims[2] - 1)
+                for m in range(cell_start[first], cell_start[last + 1]):
+                    j = cell_members[m]
+                    if j <= i:
                         continue
-                    c = (cx * dims[1] + cy) * dims[2] + cz
-                    for m in range(cell_start[c], cell_start[c + 1]):
-                        j = cell_members[m]
-                        if j <= i:
-                            continue
-                        dx = position[j, 0] - position[i, 0]
-                        dy = position[j, 1] - position[i, 1]
-                        dz = position[j, 2] - position[i, 2]
-                        reach = radius[i] + radius[j] + skin
-                        if dx * dx + dy * dy + dz * dz >= reach * reach:
-                            continue
-                        if _excluded(i, j, motion, partners):
-                            continue
-                        if fill:
-                            other[base + count] = j
-                        count += 1
-        if fill:
-            # sort the row by j (rows are short): a deterministic order independent of the grid
-            lo = row_start[i]
-            hi = row_start[i + 1]
-            for a in range(lo + 1, hi):
-                value = other[a]
-                b = a - 1
-                while b >= lo and other[b] > value:
-                    other[b + 1] = other[b]
-                    b -= 1
-                other[b + 1] = value
-        else:
-            row_start[i + 1] = count
+                    dx = position[j, 0] - position[i, 0]
+                    dy = position[j, 1] - position[i, 1]
+                    dz = position[j, 2] - position[i, 2]
+                    reach = radius[i] + radius[j] + skin
+                    if dx * dx + dy * dy + dz * dz >= reach * reach:
+                        continue
+                    if _excluded(i, j, motion, partners):
+                        continue
+                    if count < capacity:
+                        found[i, count] = j
+                    count += 1
+        row_length[i] = count
+
+
+@numba.njit(parallel=True, cache=True)
+def _gather_rows(found, row_start, other):
+    """Row i of the list, ``other[row_start[i]:row_start[i + 1]]``, from ``found[i]``, sorted by j (rows are short):
+    an order independent of the grid."""
+    n = row_start.shape[0] - 1
+    for i in numba.prange(n):
+        lo = row_start[i]
+        hi = row_start[i + 1]
+        for a in range(lo, hi):
+            value = found[i, a - lo]
+            b = a - 1
+            while b >= lo and other[b] > value:
+                other[b + 1] = other[b]
+                b -= 1
+            other[b + 1] = value
 
 
 @numba.njit(parallel=True, cache=True)
@@ -146,19 +163,33 @@ def _carry_history(
 
 
 @numba.njit(cache=True)
-def _build(position, radius, motion, partners, skin):
+def _build(position, radius, motion, partners, skin, row_capacity):
+    """The half list (row_start (N+1,), other (P,), owner (P,)) in one search when no row holds more than
+    ``row_capacity`` pairs; a longer row is found by a second search with room for it."""
     n = position.shape[0]
-    reach = 2.0 * radius.max() + skin
-    cell, coords, dims = _cell_grid(position, reach, max(27, 8 * n))
+    # cells as wide as the reach of the smallest particle to the largest: the many small foil spheres then search
+    # their 27 neighbour cells of a grid 1.3 mm wide, not of one 2.05 mm wide (the Table-1 scene), and the few granules
+    # two cells either side; a scene of one size searches 27 cells of 2 r + skin, as with one reach for all
+    reach = (radius.min() + radius.max()) + skin
+    cell, coords, dims, size = _cell_grid(position, reach, max(27, 8 * n))
     n_cells = dims[0] * dims[1] * dims[2]
     cell_start, cell_members = _counting_sort(cell, n_cells)
-    row_start = np.zeros(n + 1, dtype=np.int64)
-    dummy = np.empty(0, dtype=np.int32)
-    _count_and_fill(position, radius, motion, partners, skin, cell_start, cell_members, coords, dims, row_start, dummy, False)
+    found = np.empty((n, row_capacity), dtype=np.int32)
+    row_length = np.zeros(n, dtype=np.int64)
+    _search(position, radius, motion, partners, skin, cell_start, cell_members, coords, dims, size, found, row_length)
+    longest = 0
     for i in range(n):
-        row_start[i + 1] += row_start[i]
+        longest = max(longest, row_length[i])
+    if longest > row_capacity:
+        found = np.empty((n, longest), dtype=np.int32)
+        _search(
+            position, radius, motion, partners, skin, cell_start, cell_members, coords, dims, size, found, row_length
+        )
+    row_start = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        row_start[i + 1] = row_start[i] + row_length[i]
     other = np.empty(row_start[n], dtype=np.int32)
-    _count_and_fill(position, radius, motion, partners, skin, cell_start, cell_members, coords, dims, row_start, other, True)
+    _gather_rows(found, row_start, other)
     owner = np.empty(row_start[n], dtype=np.int32)
     for i in range(n):
         for p in range(row_start[i], row_start[i + 1]):
@@ -206,12 +237,25 @@ def history_pairs(n_particles: int, owner, other, shear_force, normal, penetrati
     )
 
 
+#: Room per row of a list built without an earlier one (a granule of a dense packing lists about 7 partners j > i).
+FIRST_ROW_CAPACITY = 16
+
+
+def row_capacity(previous: Pairs | None) -> int:
+    """Room per row for the next search: the longest row of the ``previous`` list and a quarter more (rows change
+    little between builds; one that outgrows it costs a second search, not a pair)."""
+    if previous is None or previous.row_start.shape[0] < 2:
+        return FIRST_ROW_CAPACITY
+    longest = int(np.diff(previous.row_start).max())
+    return max(FIRST_ROW_CAPACITY, longest + longest // 4 + 1)
+
+
 def build_pairs(bodies, materials, partners, skin: float, hertz: bool, previous: Pairs | None = None) -> Pairs:
     """Build the Verlet half list for the bodies' current positions (``bodies``: state.Bodies), with the contact
     law's per-pair constants (``hertz``: Hertz-Mindlin coefficients, else linear stiffnesses), carrying shear
     history from ``previous``."""
     radius = bodies.radius
-    row_start, other, owner = _build(bodies.position, radius, bodies.motion, partners, skin)
+    row_start, other, owner = _build(bodies.position, radius, bodies.motion, partners, skin, row_capacity(previous))
     normal_coefficient, shear_coefficient, tan_friction = pair_coefficients(
         hertz, owner, other, radius, bodies.material, materials.young_modulus, materials.poisson_ratio,
         materials.tan_friction,
