@@ -237,7 +237,8 @@ def history_pairs(n_particles: int, owner, other, shear_force, normal, penetrati
     )
 
 
-#: Room per row of a list built without an earlier one (a granule of a dense packing lists about 7 partners j > i).
+#: Room per row of a list built without an earlier one (the longest rows: 9 in the settled bench column, skin
+#: 0.1 r; 7 in the Table-1 drive).
 FIRST_ROW_CAPACITY = 16
 
 
