@@ -11,6 +11,8 @@ import math
 
 import numba
 
+from vppsim.engine.numba.kernels.flat import flat_index
+
 
 @numba.njit(inline="always", cache=True)
 def linear_stiffness(young_a, radius_a, ratio_a, young_b, radius_b, ratio_b):
@@ -146,15 +148,18 @@ def tangential_velocity(dvx, dvy, dvz, wx, wy, wz, nx, ny, nz, alpha):
 def relative_motion(velocity, spin, a, b, radius_a, radius_b):
     """Each body's velocity and spin loaded once, for the frame rotation, the spring, the shear-kinematics work
     and a link's bending: returns v_b − v_a, ω_a + ω_b, R_a ω_a + R_b ω_b and ω_b − ω_a (x, y, z each; what a
-    kernel does not use is compiled out)."""
-    wax = spin[a, 0]
-    way = spin[a, 1]
-    waz = spin[a, 2]
-    wbx = spin[b, 0]
-    wby = spin[b, 1]
-    wbz = spin[b, 2]
+    kernel does not use is compiled out). ``velocity``, ``spin``: the flat views (3 N,) of the (N, 3) arrays
+    (kernels/flat.py)."""
+    wax = spin[flat_index(a, 3, 0)]
+    way = spin[flat_index(a, 3, 1)]
+    waz = spin[flat_index(a, 3, 2)]
+    wbx = spin[flat_index(b, 3, 0)]
+    wby = spin[flat_index(b, 3, 1)]
+    wbz = spin[flat_index(b, 3, 2)]
     return (
-        velocity[b, 0] - velocity[a, 0], velocity[b, 1] - velocity[a, 1], velocity[b, 2] - velocity[a, 2],
+        velocity[flat_index(b, 3, 0)] - velocity[flat_index(a, 3, 0)],
+        velocity[flat_index(b, 3, 1)] - velocity[flat_index(a, 3, 1)],
+        velocity[flat_index(b, 3, 2)] - velocity[flat_index(a, 3, 2)],
         wax + wbx, way + wby, waz + wbz,
         radius_a * wax + radius_b * wbx, radius_a * way + radius_b * wby, radius_a * waz + radius_b * wbz,
         wbx - wax, wby - way, wbz - waz,

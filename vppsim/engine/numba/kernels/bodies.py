@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 
 import numba
+import numpy as np
 
 from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.kernels.contacts import (
@@ -23,6 +24,7 @@ from vppsim.engine.numba.kernels.contacts import (
     TORQUE_Y,
     TORQUE_Z,
 )
+from vppsim.engine.numba.kernels.flat import flat_index
 
 FREE = 0
 FIXED = 1
@@ -72,17 +74,19 @@ def make_body_kernel(
     DRIVE = drive
 
     def advance_bodies(bodies, sums, centres, params, gravity_z, drive_velocity, store_outputs):
-        position = bodies.position
-        velocity = bodies.velocity
-        spin = bodies.angular_velocity
-        force = bodies.force
-        torque = bodies.torque
+        # every (rows, width) array as its flat view, indexed by flat_index (kernels/flat.py)
+        n_bodies = bodies.position.shape[0]
+        position = bodies.position.reshape(-1)
+        velocity = bodies.velocity.reshape(-1)
+        spin = bodies.angular_velocity.reshape(-1)
+        force = bodies.force.reshape(-1)
+        torque = bodies.torque.reshape(-1)
         mass = bodies.mass
         inertia = bodies.inertia
         weight_ratio = bodies.weight_ratio
         motion = bodies.motion
         centre_index = bodies.centre_index
-        reference = bodies.reference_position
+        reference = bodies.reference_position.reshape(-1)
         friction_dissipation = bodies.friction_dissipation
         damping_dissipation = bodies.damping_dissipation
         drive_work = bodies.drive_work
@@ -90,12 +94,14 @@ def make_body_kernel(
         gravity_work = bodies.gravity_work
         kinematics_work_of_body = bodies.shear_kinematics_work
         n_chunks = sums.shape[0]
-        centre_force = centres.force
+        layers = sums.reshape(-1)
+        centre_force = centres.force.reshape(-1)
         dt = params.time_step
         lam = params.local_damping
         max_shift_sq = 0.0
         max_speed_sq = 0.0
-        for a in numba.prange(position.shape[0]):
+        for body in numba.prange(n_bodies):
+            a = np.uint64(body)  # unsigned: no fix-up for negative indices at every access (kernels/flat.py)
             fx = 0.0
             fy = 0.0
             fz = 0.0
@@ -109,16 +115,17 @@ def make_body_kernel(
                 # 59 us a step for 10 949 bodies, one layer)
                 slip = 0.0
                 for chunk in range(n_chunks):
-                    fx += sums[chunk, a, FORCE_X]
-                    fy += sums[chunk, a, FORCE_Y]
-                    fz += sums[chunk, a, FORCE_Z]
-                    tx += sums[chunk, a, TORQUE_X]
-                    ty += sums[chunk, a, TORQUE_Y]
-                    tz += sums[chunk, a, TORQUE_Z]
-                    slip += sums[chunk, a, SLIP]
-                    extra_work += sums[chunk, a, KINEMATICS]
+                    row = np.uint64(chunk * n_bodies) + a  # body a's row of layer ``chunk``
+                    fx += layers[flat_index(row, SUM_SLOTS, FORCE_X)]
+                    fy += layers[flat_index(row, SUM_SLOTS, FORCE_Y)]
+                    fz += layers[flat_index(row, SUM_SLOTS, FORCE_Z)]
+                    tx += layers[flat_index(row, SUM_SLOTS, TORQUE_X)]
+                    ty += layers[flat_index(row, SUM_SLOTS, TORQUE_Y)]
+                    tz += layers[flat_index(row, SUM_SLOTS, TORQUE_Z)]
+                    slip += layers[flat_index(row, SUM_SLOTS, SLIP)]
+                    extra_work += layers[flat_index(row, SUM_SLOTS, KINEMATICS)]
                     for slot in range(SUM_SLOTS):
-                        sums[chunk, a, slot] = 0.0
+                        layers[flat_index(row, SUM_SLOTS, slot)] = 0.0
                 friction_dissipation[a] += slip
             pfx = 0.0
             pfy = 0.0
@@ -126,20 +133,20 @@ def make_body_kernel(
             if PRESSURE:
                 c = centre_index[a]
                 if c >= 0:
-                    pfx = centre_force[c, 0]
-                    pfy = centre_force[c, 1]
-                    pfz = centre_force[c, 2]
+                    pfx = centre_force[flat_index(c, 3, 0)]
+                    pfy = centre_force[flat_index(c, 3, 1)]
+                    pfz = centre_force[flat_index(c, 3, 2)]
             kinematics_work_of_body[a] += extra_work
             fx += pfx
             fy += pfy
             fz += pfz
             if store_outputs:
-                force[a, 0] = fx
-                force[a, 1] = fy
-                force[a, 2] = fz
-                torque[a, 0] = tx
-                torque[a, 1] = ty
-                torque[a, 2] = tz
+                force[flat_index(a, 3, 0)] = fx
+                force[flat_index(a, 3, 1)] = fy
+                force[flat_index(a, 3, 2)] = fz
+                torque[flat_index(a, 3, 0)] = tx
+                torque[flat_index(a, 3, 1)] = ty
+                torque[flat_index(a, 3, 2)] = tz
             state = motion[a]
             if state == FREE:
                 inv_m = 1.0 / mass[a]
@@ -148,9 +155,9 @@ def make_body_kernel(
                 az = fz * inv_m
                 if GRAVITY:
                     az += gravity_z * weight_ratio[a]  # the weight is the physical mass x g
-                vx0 = velocity[a, 0]
-                vy0 = velocity[a, 1]
-                vz0 = velocity[a, 2]
+                vx0 = velocity[flat_index(a, 3, 0)]
+                vy0 = velocity[flat_index(a, 3, 1)]
+                vz0 = velocity[flat_index(a, 3, 2)]
                 if LOCAL_DAMPING:
                     dax = _damp(ax, vx0, dt, lam)
                     day = _damp(ay, vy0, dt, lam)
@@ -166,15 +173,15 @@ def make_body_kernel(
                 vx = vx0 + dt * ax
                 vy = vy0 + dt * ay
                 vz = vz0 + dt * az
-                velocity[a, 0] = vx
-                velocity[a, 1] = vy
-                velocity[a, 2] = vz
+                velocity[flat_index(a, 3, 0)] = vx
+                velocity[flat_index(a, 3, 1)] = vy
+                velocity[flat_index(a, 3, 2)] = vz
                 dxs = vx * dt
                 dys = vy * dt
                 dzs = vz * dt
-                position[a, 0] += dxs
-                position[a, 1] += dys
-                position[a, 2] += dzs
+                position[flat_index(a, 3, 0)] += dxs
+                position[flat_index(a, 3, 1)] += dys
+                position[flat_index(a, 3, 2)] += dzs
                 if GRANULAR_CONTACT:
                     max_speed_sq = max(max_speed_sq, vx * vx + vy * vy + vz * vz)
                 if GRAVITY:
@@ -186,9 +193,9 @@ def make_body_kernel(
                 by = ty * inv_i
                 bz = tz * inv_i
                 if LOCAL_DAMPING:
-                    wx0 = spin[a, 0]
-                    wy0 = spin[a, 1]
-                    wz0 = spin[a, 2]
+                    wx0 = spin[flat_index(a, 3, 0)]
+                    wy0 = spin[flat_index(a, 3, 1)]
+                    wz0 = spin[flat_index(a, 3, 2)]
                     dbx = _damp(bx, wx0, dt, lam)
                     dby = _damp(by, wy0, dt, lam)
                     dbz = _damp(bz, wz0, dt, lam)
@@ -200,22 +207,22 @@ def make_body_kernel(
                     bx = dbx
                     by = dby
                     bz = dbz
-                spin[a, 0] += dt * bx
-                spin[a, 1] += dt * by
-                spin[a, 2] += dt * bz
+                spin[flat_index(a, 3, 0)] += dt * bx
+                spin[flat_index(a, 3, 1)] += dt * by
+                spin[flat_index(a, 3, 2)] += dt * bz
             elif state == DRIVEN:
                 if DRIVE:
-                    velocity[a, 2] = drive_velocity
+                    velocity[flat_index(a, 3, 2)] = drive_velocity
                     dzs = drive_velocity * dt
-                    position[a, 2] += dzs
+                    position[flat_index(a, 3, 2)] += dzs
                     # the drive holds the body on its path against all interaction forces
                     drive_work[a] -= fz * dzs
                     if PRESSURE:
                         # pressure on a driven centre: the drive works against it (balance of its work)
                         pressure_work[a] += pfz * dzs
-            sx = position[a, 0] - reference[a, 0]
-            sy = position[a, 1] - reference[a, 1]
-            sz = position[a, 2] - reference[a, 2]
+            sx = position[flat_index(a, 3, 0)] - reference[flat_index(a, 3, 0)]
+            sy = position[flat_index(a, 3, 1)] - reference[flat_index(a, 3, 1)]
+            sz = position[flat_index(a, 3, 2)] - reference[flat_index(a, 3, 2)]
             max_shift_sq = max(max_shift_sq, sx * sx + sy * sy + sz * sz)
         return max_shift_sq, max_speed_sq
 

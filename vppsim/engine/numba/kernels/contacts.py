@@ -9,6 +9,7 @@ import numba
 import numpy as np
 
 from vppsim.engine.numba.compile import compile_variant
+from vppsim.engine.numba.kernels.flat import flat_index
 from vppsim.engine.numba.laws import (
     contact_coefficients,
     contact_force,
@@ -86,22 +87,37 @@ SUM_SLOTS = 8
 
 
 @numba.njit(inline="always", cache=True)
-def add_to_row(out, a, fx, fy, fz, tx, ty, tz, slip, work):
-    """Add a force, a torque, a slip dissipation and a shear-kinematics work to body a's row of a layer ``out``
-    (N, 8) of the interaction sums."""
-    out[a, FORCE_X] += fx
-    out[a, FORCE_Y] += fy
-    out[a, FORCE_Z] += fz
-    out[a, TORQUE_X] += tx
-    out[a, TORQUE_Y] += ty
-    out[a, TORQUE_Z] += tz
-    out[a, SLIP] += slip
-    out[a, KINEMATICS] += work
+def add_to_row(out, a, fx, fy, fz, tx, ty, tz, slips, slip, work):
+    """Add a force, a torque, a slip dissipation (where ``slips``, a constant: a foil link never slips) and a
+    shear-kinematics work to body a's row of a layer of the interaction sums, ``out`` its flat view (N * 8,)."""
+    out[flat_index(a, SUM_SLOTS, FORCE_X)] += fx
+    out[flat_index(a, SUM_SLOTS, FORCE_Y)] += fy
+    out[flat_index(a, SUM_SLOTS, FORCE_Z)] += fz
+    out[flat_index(a, SUM_SLOTS, TORQUE_X)] += tx
+    out[flat_index(a, SUM_SLOTS, TORQUE_Y)] += ty
+    out[flat_index(a, SUM_SLOTS, TORQUE_Z)] += tz
+    if slips:
+        out[flat_index(a, SUM_SLOTS, SLIP)] += slip
+    out[flat_index(a, SUM_SLOTS, KINEMATICS)] += work
 
 
-#: Touching pairs per block of the pair kernel. A block's gathered inputs and its results (:data:`BLOCK_ROWS` rows
-#: of this many numbers, 22 KiB) stay in the L1 cache between the kernel's three loops.
-PAIR_BLOCK = 64
+#: Interactions per block of the pair and link kernels: a block is a flat array of rows of this many numbers (row r,
+#: column e at ``cell(r, e)``). Its gathered inputs and its results (:data:`BLOCK_ROWS` rows,
+#: 22 KiB) stay in the L1 cache between a kernel's three loops. Flat, not 2-D: the law's loop reads some rows of a
+#: block and writes others, and LLVM vectorises it only where it can tell the rows apart; 2-D, they lie a run-time
+#: row stride apart, which it must check at run time, and whether it then vectorised the loop turned on unrelated
+#: code around it (seen here: the link law ran scalar, and the link kernel 2.4x slower, after an edit of the
+#: kernel's indexing elsewhere). Flat, they lie a constant 64 numbers apart.
+BLOCK_WIDTH = 64
+
+#: Touching pairs per block of the pair kernel.
+PAIR_BLOCK = BLOCK_WIDTH
+
+
+@numba.njit(inline="always", cache=True)
+def cell(row, e):
+    """Index of row ``row``, column ``e`` (the block's e-th interaction) in a flat block."""
+    return flat_index(row, BLOCK_WIDTH, e)
 
 # Rows of a block. The first ones the pair and link blocks share: the relative motion and the shear history with
 # the normal it was last turned to (:func:`gather_motion`, :func:`rotated_shear_and_slip_velocity`), and the law's
@@ -126,33 +142,35 @@ BLOCK_ROWS = SHARED_ROWS + 13
 
 @numba.njit(inline="always", cache=True)
 def load_rows(block, row, e, source, q):
-    """Copy the vector ``source[q]`` (3,) into column ``e`` of the block's rows ``row``, ``row + 1``, ``row + 2``."""
+    """Copy row q (3 numbers) of ``source``, the flat view of a (·, 3) array, into column ``e`` of the block's rows
+    ``row``, ``row + 1``, ``row + 2``."""
     for d in range(3):
-        block[row + d, e] = source[q, d]
+        block[cell(row + d, e)] = source[flat_index(q, 3, d)]
 
 
 @numba.njit(inline="always", cache=True)
 def store_rows(target, q, block, row, e):
-    """Copy column ``e`` of the block's rows ``row`` to ``row + 2`` into the vector ``target[q]`` (3,)."""
+    """Copy column ``e`` of the block's rows ``row`` to ``row + 2`` into row q of ``target``, the flat view of a
+    (·, 3) array."""
     for d in range(3):
-        target[q, d] = block[row + d, e]
+        target[flat_index(q, 3, d)] = block[cell(row + d, e)]
 
 
 @numba.njit(inline="always", cache=True)
 def gather_motion(block, e, velocity, spin, a, b, radius_a, radius_b, shear, last_normal, q):
     """Load bodies a and b's relative motion (:func:`laws.relative_motion`: each body's velocity and spin once)
-    and interaction q's shear history and last normal into column ``e`` of the block's shared rows; returns
-    ω_b − ω_a (a link's bending)."""
+    and interaction q's shear history and last normal into column ``e`` of the block's shared rows (every array a
+    flat view, kernels/flat.py); returns ω_b − ω_a (a link's bending)."""
     dvx, dvy, dvz, sx, sy, sz, wx, wy, wz, dwx, dwy, dwz = relative_motion(velocity, spin, a, b, radius_a, radius_b)
-    block[VELOCITY_X, e] = dvx
-    block[VELOCITY_Y, e] = dvy
-    block[VELOCITY_Z, e] = dvz
-    block[SPIN_SUM_X, e] = sx
-    block[SPIN_SUM_Y, e] = sy
-    block[SPIN_SUM_Z, e] = sz
-    block[SPIN_ARM_X, e] = wx
-    block[SPIN_ARM_Y, e] = wy
-    block[SPIN_ARM_Z, e] = wz
+    block[cell(VELOCITY_X, e)] = dvx
+    block[cell(VELOCITY_Y, e)] = dvy
+    block[cell(VELOCITY_Z, e)] = dvz
+    block[cell(SPIN_SUM_X, e)] = sx
+    block[cell(SPIN_SUM_Y, e)] = sy
+    block[cell(SPIN_SUM_Z, e)] = sz
+    block[cell(SPIN_ARM_X, e)] = wx
+    block[cell(SPIN_ARM_Y, e)] = wy
+    block[cell(SPIN_ARM_Z, e)] = wz
     load_rows(block, HISTORY_X, e, shear, q)
     load_rows(block, OLD_NORMAL_X, e, last_normal, q)
     return dwx, dwy, dwz
@@ -164,19 +182,20 @@ def rotated_shear_and_slip_velocity(block, e, ox, oy, oz, nx, ny, nz, alpha, dt)
     (ScGeom::precompute: the frame's turn, then its twist by the mean spin), and the tangential velocity the spring
     sees (laws.tangential_velocity, Yade's avoidGranularRatcheting: translation x ``alpha``). Returns (rotated
     history x, y, z, tangential velocity x, y, z, v_b − v_a x, y, z, ω_a + ω_b x, y, z, twist angle)."""
-    dvx = block[VELOCITY_X, e]
-    dvy = block[VELOCITY_Y, e]
-    dvz = block[VELOCITY_Z, e]
-    sx = block[SPIN_SUM_X, e]
-    sy = block[SPIN_SUM_Y, e]
-    sz = block[SPIN_SUM_Z, e]
+    dvx = block[cell(VELOCITY_X, e)]
+    dvy = block[cell(VELOCITY_Y, e)]
+    dvz = block[cell(VELOCITY_Z, e)]
+    sx = block[cell(SPIN_SUM_X, e)]
+    sy = block[cell(SPIN_SUM_Y, e)]
+    sz = block[cell(SPIN_SUM_Z, e)]
     twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
     rotated_x, rotated_y, rotated_z = rotate_shear(
-        block[HISTORY_X, e], block[HISTORY_Y, e], block[HISTORY_Z, e], ox, oy, oz, nx, ny, nz, twist
+        block[cell(HISTORY_X, e)], block[cell(HISTORY_Y, e)], block[cell(HISTORY_Z, e)], ox, oy, oz, nx, ny, nz, twist
     )
     # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
     tx, ty, tz = tangential_velocity(
-        dvx, dvy, dvz, block[SPIN_ARM_X, e], block[SPIN_ARM_Y, e], block[SPIN_ARM_Z, e], nx, ny, nz, alpha
+        dvx, dvy, dvz, block[cell(SPIN_ARM_X, e)], block[cell(SPIN_ARM_Y, e)], block[cell(SPIN_ARM_Z, e)],
+        nx, ny, nz, alpha,
     )
     return rotated_x, rotated_y, rotated_z, tx, ty, tz, dvx, dvy, dvz, sx, sy, sz, twist
 
@@ -189,45 +208,46 @@ def store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, arm_fir
     fx = -(normal_force * nx + fsx)
     fy = -(normal_force * ny + fsy)
     fz = -(normal_force * nz + fsz)
-    block[NORMAL_X, e] = nx
-    block[NORMAL_Y, e] = ny
-    block[NORMAL_Z, e] = nz
-    block[SHEAR_X, e] = fsx
-    block[SHEAR_Y, e] = fsy
-    block[SHEAR_Z, e] = fsz
-    block[FORCE_ON_FIRST_X, e] = fx
-    block[FORCE_ON_FIRST_Y, e] = fy
-    block[FORCE_ON_FIRST_Z, e] = fz
-    block[CROSS_X, e] = ny * fz - nz * fy
-    block[CROSS_Y, e] = nz * fx - nx * fz
-    block[CROSS_Z, e] = nx * fy - ny * fx
-    block[ARM_FIRST, e] = arm_first
-    block[ARM_SECOND, e] = arm_second
-    block[WORK_EACH, e] = work_each
+    block[cell(NORMAL_X, e)] = nx
+    block[cell(NORMAL_Y, e)] = ny
+    block[cell(NORMAL_Z, e)] = nz
+    block[cell(SHEAR_X, e)] = fsx
+    block[cell(SHEAR_Y, e)] = fsy
+    block[cell(SHEAR_Z, e)] = fsz
+    block[cell(FORCE_ON_FIRST_X, e)] = fx
+    block[cell(FORCE_ON_FIRST_Y, e)] = fy
+    block[cell(FORCE_ON_FIRST_Z, e)] = fz
+    block[cell(CROSS_X, e)] = ny * fz - nz * fy
+    block[cell(CROSS_Y, e)] = nz * fx - nx * fz
+    block[cell(CROSS_Z, e)] = nx * fy - ny * fx
+    block[cell(ARM_FIRST, e)] = arm_first
+    block[cell(ARM_SECOND, e)] = arm_second
+    block[cell(WORK_EACH, e)] = work_each
 
 
 @numba.njit(inline="always", cache=True)
 def scatter_interaction(block, e, q, a, b, shear, last_normal, out, slip_each, with_moment, mx, my, mz):
     """Write interaction q's history (shear force, normal) from column ``e`` of a block, and add its force, torques,
-    slip and work to bodies a's and b's rows of the layer ``out``. ``with_moment`` (a constant): a link's bending
-    moment (mx, my, mz; zero without bending) is taken from a's torque and added to b's."""
+    slip and work to bodies a's and b's rows of the layer ``out`` (every array a flat view, kernels/flat.py).
+    ``with_moment`` (a constant): a foil link, which never slips, and whose bending moment (mx, my, mz; zero
+    without bending) is taken from a's torque and added to b's."""
     store_rows(shear, q, block, SHEAR_X, e)
     store_rows(last_normal, q, block, NORMAL_X, e)
-    fx = block[FORCE_ON_FIRST_X, e]
-    fy = block[FORCE_ON_FIRST_Y, e]
-    fz = block[FORCE_ON_FIRST_Z, e]
-    cx = block[CROSS_X, e]
-    cy = block[CROSS_Y, e]
-    cz = block[CROSS_Z, e]
-    arm_a = block[ARM_FIRST, e]
-    arm_b = block[ARM_SECOND, e]
-    work_each = block[WORK_EACH, e]
+    fx = block[cell(FORCE_ON_FIRST_X, e)]
+    fy = block[cell(FORCE_ON_FIRST_Y, e)]
+    fz = block[cell(FORCE_ON_FIRST_Z, e)]
+    cx = block[cell(CROSS_X, e)]
+    cy = block[cell(CROSS_Y, e)]
+    cz = block[cell(CROSS_Z, e)]
+    arm_a = block[cell(ARM_FIRST, e)]
+    arm_b = block[cell(ARM_SECOND, e)]
+    work_each = block[cell(WORK_EACH, e)]
     if with_moment:
-        add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz, slip_each, work_each)
-        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, slip_each, work_each)
+        add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz, False, 0.0, work_each)
+        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, False, 0.0, work_each)
     else:
-        add_to_row(out, a, fx, fy, fz, arm_a * cx, arm_a * cy, arm_a * cz, slip_each, work_each)
-        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx, arm_b * cy, arm_b * cz, slip_each, work_each)
+        add_to_row(out, a, fx, fy, fz, arm_a * cx, arm_a * cy, arm_a * cz, True, slip_each, work_each)
+        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx, arm_b * cy, arm_b * cz, True, slip_each, work_each)
 
 
 @numba.njit(inline="always", cache=True)
@@ -237,16 +257,17 @@ def _gather_touching(
 ):
     """Load the touching pairs among ``near[k:hi]`` (pair indices, :func:`make_near_pairs`; until ``hi`` or a full
     block) into ``block``'s input rows and their indices into ``listed``; a pair that just separated loses its history
-    here. Returns (pairs in the block, the next entry of ``near`` to look at)."""
+    here. ``position``, ``velocity``, ``spin``, ``shear`` and ``last_normal`` are flat views (kernels/flat.py).
+    Returns (pairs in the block, the next entry of ``near`` to look at)."""
     n = 0
     while k < hi and n < PAIR_BLOCK:
-        p = near[k]
-        # unsigned body indices: no fix-up for negative indices at every access (see the link kernel)
+        # unsigned pair and body indices: no fix-up for negative indices at every access (kernels/flat.py)
+        p = np.uint64(near[k])
         i = np.uint64(owner[p])
         j = np.uint64(other[p])
-        dx = position[j, 0] - position[i, 0]
-        dy = position[j, 1] - position[i, 1]
-        dz = position[j, 2] - position[i, 2]
+        dx = position[flat_index(j, 3, 0)] - position[flat_index(i, 3, 0)]
+        dy = position[flat_index(j, 3, 1)] - position[flat_index(i, 3, 1)]
+        dz = position[flat_index(j, 3, 2)] - position[flat_index(i, 3, 2)]
         ri = radius[i]
         rj = radius[j]
         touch = ri + rj
@@ -256,22 +277,22 @@ def _gather_touching(
             if penetration[p] > 0.0:
                 # Yade erases a separated interaction: its shear history is gone.
                 penetration[p] = -1.0
-                shear[p, 0] = 0.0
-                shear[p, 1] = 0.0
-                shear[p, 2] = 0.0
+                shear[flat_index(p, 3, 0)] = 0.0
+                shear[flat_index(p, 3, 1)] = 0.0
+                shear[flat_index(p, 3, 2)] = 0.0
                 elastic[p] = 0.0
             k += 1
             continue
         listed[n] = p
-        block[BRANCH_X, n] = dx
-        block[BRANCH_Y, n] = dy
-        block[BRANCH_Z, n] = dz
-        block[DISTANCE_SQ, n] = dist_sq
-        block[RADIUS_I, n] = ri
-        block[RADIUS_J, n] = rj
-        block[NORMAL_COEFF, n] = normal_coefficient[p]
-        block[SHEAR_COEFF, n] = shear_coefficient[p]
-        block[TAN_FRICTION, n] = tan_friction[p]
+        block[cell(BRANCH_X, n)] = dx
+        block[cell(BRANCH_Y, n)] = dy
+        block[cell(BRANCH_Z, n)] = dz
+        block[cell(DISTANCE_SQ, n)] = dist_sq
+        block[cell(RADIUS_I, n)] = ri
+        block[cell(RADIUS_J, n)] = rj
+        block[cell(NORMAL_COEFF, n)] = normal_coefficient[p]
+        block[cell(SHEAR_COEFF, n)] = shear_coefficient[p]
+        block[cell(TAN_FRICTION, n)] = tan_friction[p]
         if friction:
             gather_motion(block, n, velocity, spin, i, j, ri, rj, shear, last_normal, p)
         n += 1
@@ -282,15 +303,16 @@ def _gather_touching(
 @numba.njit(inline="always", cache=True)
 def _pair_law(hertz_mindlin, friction, block, n, dt):
     """The contact law for the ``n`` touching pairs of ``block``, from its input rows to its result rows. No
-    indirect access and no loop-carried value, so LLVM runs it on vectors of pairs (AVX2: four at a time)."""
+    indirect access and no loop-carried value, so LLVM runs it on vectors of pairs (AVX2: four at a time, AVX-512:
+    eight), the block being flat (:data:`BLOCK_WIDTH`)."""
     for e in range(n):
-        dist = math.sqrt(block[DISTANCE_SQ, e])
+        dist = math.sqrt(block[cell(DISTANCE_SQ, e)])
         inv_dist = 1.0 / dist
-        nx = block[BRANCH_X, e] * inv_dist
-        ny = block[BRANCH_Y, e] * inv_dist
-        nz = block[BRANCH_Z, e] * inv_dist
-        ri = block[RADIUS_I, e]
-        rj = block[RADIUS_J, e]
+        nx = block[cell(BRANCH_X, e)] * inv_dist
+        ny = block[cell(BRANCH_Y, e)] * inv_dist
+        nz = block[cell(BRANCH_Z, e)] * inv_dist
+        ri = block[cell(RADIUS_I, e)]
+        rj = block[cell(RADIUS_J, e)]
         touch = ri + rj
         un = touch - dist
         alpha = touch * inv_dist
@@ -303,10 +325,12 @@ def _pair_law(hertz_mindlin, friction, block, n, dt):
         dvx = dvy = dvz = sx = sy = sz = 0.0
         if friction:
             rotated_x, rotated_y, rotated_z, tx, ty, tz, dvx, dvy, dvz, sx, sy, sz, _ = rotated_shear_and_slip_velocity(
-                block, e, block[OLD_NORMAL_X, e], block[OLD_NORMAL_Y, e], block[OLD_NORMAL_Z, e], nx, ny, nz, alpha, dt
+                block, e, block[cell(OLD_NORMAL_X, e)], block[cell(OLD_NORMAL_Y, e)], block[cell(OLD_NORMAL_Z, e)],
+                nx, ny, nz, alpha, dt,
             )
         normal_force, fsx, fsy, fsz, slip, energy = contact_force(
-            hertz_mindlin, friction, un, block[NORMAL_COEFF, e], block[SHEAR_COEFF, e], block[TAN_FRICTION, e],
+            hertz_mindlin, friction, un,
+            block[cell(NORMAL_COEFF, e)], block[cell(SHEAR_COEFF, e)], block[cell(TAN_FRICTION, e)],
             rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,
         )
         work_each = 0.0
@@ -316,25 +340,26 @@ def _pair_law(hertz_mindlin, friction, block, n, dt):
                 rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
             )
         store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, ri - 0.5 * un, rj - 0.5 * un, work_each)
-        block[OVERLAP, e] = un
-        block[OVERLAP_RATIO, e] = un / min(ri, rj)
-        block[ENERGY, e] = energy
-        block[SLIP_EACH, e] = 0.5 * slip
+        block[cell(OVERLAP, e)] = un
+        block[cell(OVERLAP_RATIO, e)] = un / min(ri, rj)
+        block[cell(ENERGY, e)] = energy
+        block[cell(SLIP_EACH, e)] = 0.5 * slip
 
 
 @numba.njit(inline="always", cache=True)
 def _scatter(block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy, largest):
     """Write the block's pairs' history and add their forces, torques, slip and work to both bodies' rows of the
-    layer ``out``, in pair order. Returns the larger of ``largest`` and the block's largest overlap ratio."""
+    layer ``out``, in pair order (``shear``, ``last_normal`` and ``out`` flat views, kernels/flat.py). Returns the
+    larger of ``largest`` and the block's largest overlap ratio."""
     for e in range(n):
-        q = listed[e]
+        q = np.uint64(listed[e])
         i = np.uint64(owner[q])
         j = np.uint64(other[q])
-        penetration[q] = block[OVERLAP, e]
-        largest = max(largest, block[OVERLAP_RATIO, e])
+        penetration[q] = block[cell(OVERLAP, e)]
+        largest = max(largest, block[cell(OVERLAP_RATIO, e)])
         if store_energy:
-            elastic[q] = block[ENERGY, e]
-        scatter_interaction(block, e, q, i, j, shear, last_normal, out, block[SLIP_EACH, e], False, 0.0, 0.0, 0.0)
+            elastic[q] = block[cell(ENERGY, e)]
+        scatter_interaction(block, e, q, i, j, shear, last_normal, out, block[cell(SLIP_EACH, e)], False, 0.0, 0.0, 0.0)
     return largest
 
 
@@ -346,8 +371,8 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
 
     The pairs ``near[lo:hi]`` (one chunk's near pairs, :func:`make_near_pairs`: every pair of the chunk that can touch in
     this step, in list order): each touching pair's force, torque, slip and
-    shear-kinematics work is added to both bodies' rows of the layer ``out`` (N, 8) (Newton's third law: one
-    evaluation per pair), its history (shear force, normal) and u_n written, and its stored energy when
+    shear-kinematics work is added to both bodies' rows of the layer ``out``, a flat view (N * 8,) (kernels/flat.py;
+    Newton's third law: one evaluation per pair), its history (shear force, normal) and u_n written, and its stored energy when
     ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
     Returns the chunk's largest overlap ratio u_n / min(r_i, r_j).
 
@@ -366,21 +391,21 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
     HERTZ_MINDLIN = hertz_mindlin
 
     def pair_chunk(bodies, pairs, near, out, lo, hi, dt, store_energy):
-        position = bodies.position
-        velocity = bodies.velocity
-        spin = bodies.angular_velocity
+        position = bodies.position.reshape(-1)
+        velocity = bodies.velocity.reshape(-1)
+        spin = bodies.angular_velocity.reshape(-1)
         radius = bodies.radius
         owner = pairs.owner
         other = pairs.other
         normal_coefficient = pairs.normal_coefficient
         shear_coefficient = pairs.shear_coefficient
         tan_friction = pairs.tan_friction
-        shear = pairs.shear_force
-        last_normal = pairs.normal
+        shear = pairs.shear_force.reshape(-1)
+        last_normal = pairs.normal.reshape(-1)
         penetration = pairs.penetration
         elastic = pairs.elastic_energy
         chunk_max = 0.0
-        block = np.empty((BLOCK_ROWS, PAIR_BLOCK))
+        block = np.empty(BLOCK_ROWS * BLOCK_WIDTH)
         listed = np.empty(PAIR_BLOCK, dtype=np.int64)
         k = lo
         while k < hi:
@@ -429,7 +454,7 @@ def make_near_pairs(parallel: bool):
     """
 
     def near_pairs(bodies, pairs, near, near_end, margin):
-        position = bodies.position
+        position = bodies.position.reshape(-1)
         radius = bodies.radius
         owner = pairs.owner
         other = pairs.other
@@ -440,9 +465,9 @@ def make_near_pairs(parallel: bool):
             for p in range(chunk_start[chunk], chunk_start[chunk + 1]):
                 i = np.uint64(owner[p])
                 j = np.uint64(other[p])
-                dx = position[j, 0] - position[i, 0]
-                dy = position[j, 1] - position[i, 1]
-                dz = position[j, 2] - position[i, 2]
+                dx = position[flat_index(j, 3, 0)] - position[flat_index(i, 3, 0)]
+                dy = position[flat_index(j, 3, 1)] - position[flat_index(i, 3, 1)]
+                dz = position[flat_index(j, 3, 2)] - position[flat_index(i, 3, 2)]
                 reach = radius[i] + radius[j] + margin
                 # no branch: about half the pairs are near, in no order a predictor learns
                 near[k] = p

@@ -75,7 +75,7 @@ def make_interaction_kernel(
         # pass fails on the wall chunk's loop nest ("unexpected cycle in lookup()")
         chunk_max_overlap = np.zeros(n_chunks)
         for chunk in numba.prange(n_chunks):
-            out = sums[chunk]
+            out = sums[chunk].reshape(-1)  # the chunk's layer as a flat view (kernels/flat.py)
             largest = 0.0
             if GRANULAR_CONTACT:
                 largest = pair_chunk(

@@ -14,6 +14,7 @@ import numpy as np
 
 from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.kernels.contacts import (
+    BLOCK_WIDTH,
     FORCE_ON_FIRST_X,
     OLD_NORMAL_X,
     OLD_NORMAL_Y,
@@ -22,6 +23,7 @@ from vppsim.engine.numba.kernels.contacts import (
     SHEAR_X,
     SHEAR_Y,
     SHEAR_Z,
+    cell,
     gather_motion,
     load_rows,
     rotated_shear_and_slip_velocity,
@@ -29,11 +31,12 @@ from vppsim.engine.numba.kernels.contacts import (
     store_interaction,
     store_rows,
 )
+from vppsim.engine.numba.kernels.flat import flat_index
 from vppsim.engine.numba.laws import rotate_shear, shear_kinematics_work
 
 
 #: Links per block of the link kernel (gathered, computed and scattered in turn, as the pair kernel's blocks).
-LINK_BLOCK = 64
+LINK_BLOCK = BLOCK_WIDTH
 
 # Rows of a block: the rows it shares with the pair blocks (kernels/contacts.py: relative motion, shear history, the
 # law's results), then a link's own inputs and results.
@@ -48,26 +51,27 @@ BLOCK_ROWS = SHARED_ROWS + 14
 def _gather_links(
     bending, position, velocity, spin, radius, first, second, rest, shear, moment, last_normal, lo, n, block
 ):
-    """Load links ``lo:lo+n``'s geometry, relative motion and history into ``block``'s input rows."""
+    """Load links ``lo:lo+n``'s geometry, relative motion and history into ``block``'s input rows (the (·, 3)
+    arrays as flat views, kernels/flat.py)."""
     for e in range(n):
-        q = lo + e
-        # unsigned body indices: Numba then indexes without its fix-up for negative indices (a shift, a mask and an
-        # add per access; measured in the links' former two-pass kernel: 51 -> 47 ns a link, best of 41 windows)
+        # unsigned link and body indices: Numba then indexes without its fix-up for negative indices (a shift, a mask
+        # and an add per access; measured in the links' former two-pass kernel: 51 -> 47 ns a link, best of 41 windows)
+        q = np.uint64(lo + e)
         a = np.uint64(first[q])
         b = np.uint64(second[q])
         ra = radius[a]
         rb = radius[b]
-        block[BRANCH_X, e] = position[b, 0] - position[a, 0]
-        block[BRANCH_Y, e] = position[b, 1] - position[a, 1]
-        block[BRANCH_Z, e] = position[b, 2] - position[a, 2]
-        block[RADIUS_A, e] = ra
-        block[RADIUS_B, e] = rb
-        block[REST_LENGTH, e] = rest[q]
+        block[cell(BRANCH_X, e)] = position[flat_index(b, 3, 0)] - position[flat_index(a, 3, 0)]
+        block[cell(BRANCH_Y, e)] = position[flat_index(b, 3, 1)] - position[flat_index(a, 3, 1)]
+        block[cell(BRANCH_Z, e)] = position[flat_index(b, 3, 2)] - position[flat_index(a, 3, 2)]
+        block[cell(RADIUS_A, e)] = ra
+        block[cell(RADIUS_B, e)] = rb
+        block[cell(REST_LENGTH, e)] = rest[q]
         dwx, dwy, dwz = gather_motion(block, e, velocity, spin, a, b, ra, rb, shear, last_normal, q)
         if bending:
-            block[SPIN_DIFF_X, e] = dwx
-            block[SPIN_DIFF_Y, e] = dwy
-            block[SPIN_DIFF_Z, e] = dwz
+            block[cell(SPIN_DIFF_X, e)] = dwx
+            block[cell(SPIN_DIFF_Y, e)] = dwy
+            block[cell(SPIN_DIFF_Z, e)] = dwz
             load_rows(block, MOMENT_X, e, moment, q)
 
 
@@ -76,23 +80,23 @@ def _link_law(bending, block, n, dt, kn_tension, kn_compression, ks, kr):
     """The link law for the ``n`` links of ``block``, from its input rows to its result rows; vectorised by LLVM
     like the pair law (no indirect access, no loop-carried value)."""
     for e in range(n):
-        dx = block[BRANCH_X, e]
-        dy = block[BRANCH_Y, e]
-        dz = block[BRANCH_Z, e]
+        dx = block[cell(BRANCH_X, e)]
+        dy = block[cell(BRANCH_Y, e)]
+        dz = block[cell(BRANCH_Z, e)]
         dist = math.sqrt(dx * dx + dy * dy + dz * dz)
         inv_dist = 1.0 / dist
         nx = dx * inv_dist
         ny = dy * inv_dist
         nz = dz * inv_dist
-        ra = block[RADIUS_A, e]
-        rb = block[RADIUS_B, e]
+        ra = block[cell(RADIUS_A, e)]
+        rb = block[cell(RADIUS_B, e)]
         alpha = (ra + rb) * inv_dist
-        un = block[REST_LENGTH, e] - dist
+        un = block[cell(REST_LENGTH, e)] - dist
         kn = kn_compression if un > 0.0 else kn_tension
         normal_force = kn * un
-        ox = block[OLD_NORMAL_X, e]
-        oy = block[OLD_NORMAL_Y, e]
-        oz = block[OLD_NORMAL_Z, e]
+        ox = block[cell(OLD_NORMAL_X, e)]
+        oy = block[cell(OLD_NORMAL_Y, e)]
+        oz = block[cell(OLD_NORMAL_Z, e)]
         if ox == 0.0 and oy == 0.0 and oz == 0.0:
             ox = nx
             oy = ny
@@ -113,20 +117,21 @@ def _link_law(bending, block, n, dt, kn_tension, kn_compression, ks, kr):
             block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, ra - 0.5 * geometric_overlap,
             rb - 0.5 * geometric_overlap, work_each,
         )
-        block[STIFFNESS, e] = kn
-        block[OVERLAP, e] = un
+        block[cell(STIFFNESS, e)] = kn
+        block[cell(OVERLAP, e)] = un
         if bending:
             # incremental bending moment from the tangential relative spin, carried with the frame
             mx, my, mz = rotate_shear(
-                block[MOMENT_X, e], block[MOMENT_Y, e], block[MOMENT_Z, e], ox, oy, oz, nx, ny, nz, twist
+                block[cell(MOMENT_X, e)], block[cell(MOMENT_Y, e)], block[cell(MOMENT_Z, e)],
+                ox, oy, oz, nx, ny, nz, twist,
             )
-            dwx = block[SPIN_DIFF_X, e]
-            dwy = block[SPIN_DIFF_Y, e]
-            dwz = block[SPIN_DIFF_Z, e]
+            dwx = block[cell(SPIN_DIFF_X, e)]
+            dwy = block[cell(SPIN_DIFF_Y, e)]
+            dwz = block[cell(SPIN_DIFF_Z, e)]
             wn = dwx * nx + dwy * ny + dwz * nz
-            block[MOMENT_X, e] = mx - kr * (dwx - wn * nx) * dt
-            block[MOMENT_Y, e] = my - kr * (dwy - wn * ny) * dt
-            block[MOMENT_Z, e] = mz - kr * (dwz - wn * nz) * dt
+            block[cell(MOMENT_X, e)] = mx - kr * (dwx - wn * nx) * dt
+            block[cell(MOMENT_Y, e)] = my - kr * (dwy - wn * ny) * dt
+            block[cell(MOMENT_Z, e)] = mz - kr * (dwz - wn * nz) * dt
 
 
 @functools.lru_cache(maxsize=None)
@@ -135,25 +140,25 @@ def make_link_chunk(foil_bending: bool):
     field), compiled on its own: the interaction pass (kernels/interactions.py) calls it for each chunk.
 
     Links ``lo:hi``: each link's force, torque and shear-kinematics work is added to both particles' rows of the
-    layer ``out`` (N, 8), and the link's own history written; its outputs (force on the first particle, stored
-    energy) when ``store_outputs`` (read only between calls: the time loop asks for them on a call's last step). The
-    chunk runs in blocks of :data:`LINK_BLOCK` links: gathered, computed as vectors, scattered (the pair chunks'
-    scheme).
+    layer ``out`` (its flat view (N * 8,), kernels/flat.py), and the link's own history written; its outputs (force
+    on the first particle, stored energy) when ``store_outputs`` (read only between calls: the time loop asks for
+    them on a call's last step). The chunk runs in blocks of :data:`LINK_BLOCK` links: gathered, computed as
+    vectors, scattered (the pair chunks' scheme).
     """
     FOIL_BENDING = foil_bending
 
     def link_chunk(bodies, links, params, out, lo, hi, store_outputs):
-        position = bodies.position
-        velocity = bodies.velocity
-        spin = bodies.angular_velocity
+        position = bodies.position.reshape(-1)
+        velocity = bodies.velocity.reshape(-1)
+        spin = bodies.angular_velocity.reshape(-1)
         radius = bodies.radius
         first = links.first
         second = links.second
         rest = links.rest_length
-        shear = links.shear_force
-        moment = links.bending_moment
-        last_normal = links.normal
-        force_out = links.force_on_first
+        shear = links.shear_force.reshape(-1)
+        moment = links.bending_moment.reshape(-1)
+        last_normal = links.normal.reshape(-1)
+        force_out = links.force_on_first.reshape(-1)
         elastic = links.elastic_energy
         dt = params.time_step
         kn_tension = params.link_normal_stiffness
@@ -161,7 +166,7 @@ def make_link_chunk(foil_bending: bool):
         ks = params.link_shear_stiffness
         half_compliance = 0.5 / ks if ks > 0.0 else 0.0  # a scene without foil links has k_s = 0
         kr = params.link_bending_stiffness
-        block = np.empty((BLOCK_ROWS, LINK_BLOCK))
+        block = np.empty(BLOCK_ROWS * BLOCK_WIDTH)
         for start in range(lo, hi, LINK_BLOCK):
             n = min(LINK_BLOCK, hi - start)
             _gather_links(
@@ -170,25 +175,25 @@ def make_link_chunk(foil_bending: bool):
             )
             _link_law(FOIL_BENDING, block, n, dt, kn_tension, kn_compression, ks, kr)
             for e in range(n):
-                q = start + e
+                q = np.uint64(start + e)
                 a = np.uint64(first[q])
                 b = np.uint64(second[q])
                 mx = 0.0
                 my = 0.0
                 mz = 0.0
                 if FOIL_BENDING:
-                    mx = block[MOMENT_X, e]
-                    my = block[MOMENT_Y, e]
-                    mz = block[MOMENT_Z, e]
+                    mx = block[cell(MOMENT_X, e)]
+                    my = block[cell(MOMENT_Y, e)]
+                    mz = block[cell(MOMENT_Z, e)]
                     store_rows(moment, q, block, MOMENT_X, e)
                 scatter_interaction(block, e, q, a, b, shear, last_normal, out, 0.0, True, mx, my, mz)
                 if store_outputs:
                     store_rows(force_out, q, block, FORCE_ON_FIRST_X, e)
-                    kn = block[STIFFNESS, e]
-                    un = block[OVERLAP, e]
-                    fsx = block[SHEAR_X, e]
-                    fsy = block[SHEAR_Y, e]
-                    fsz = block[SHEAR_Z, e]
+                    kn = block[cell(STIFFNESS, e)]
+                    un = block[cell(OVERLAP, e)]
+                    fsx = block[cell(SHEAR_X, e)]
+                    fsy = block[cell(SHEAR_Y, e)]
+                    fsz = block[cell(SHEAR_Z, e)]
                     energy = 0.5 * kn * un * un + half_compliance * (fsx * fsx + fsy * fsy + fsz * fsz)
                     if FOIL_BENDING:
                         energy += 0.5 * (mx * mx + my * my + mz * mz) / kr

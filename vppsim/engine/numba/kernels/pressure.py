@@ -5,6 +5,7 @@ from __future__ import annotations
 import numba
 
 from vppsim.engine.numba.compile import KERNEL_OPTIONS
+from vppsim.engine.numba.kernels.flat import flat_index
 
 
 @numba.njit(cache=True, **KERNEL_OPTIONS)
@@ -16,34 +17,35 @@ def pressure_chunk(bodies, centres, lo, hi, pressure):
     ``neighbours`` are ordered so that A_j points outward, hence an underpressure p > 0 pushes the foil inward
     (Eq 5 with the sign of the underpressure). Writes only those centres' rows of ``area`` and ``force``.
     """
-    position = bodies.position
+    # the (rows, width) arrays as flat views, indexed by flat_index (kernels/flat.py)
+    position = bodies.position.reshape(-1)
     centre = centres.centre
-    neighbours = centres.neighbours
-    area = centres.area
-    force = centres.force
+    neighbours = centres.neighbours.reshape(-1)
+    area = centres.area.reshape(-1)
+    force = centres.force.reshape(-1)
     for c in range(lo, hi):
         s = centre[c]
-        sx = position[s, 0]
-        sy = position[s, 1]
-        sz = position[s, 2]
+        sx = position[flat_index(s, 3, 0)]
+        sy = position[flat_index(s, 3, 1)]
+        sz = position[flat_index(s, 3, 2)]
         ax = 0.0
         ay = 0.0
         az = 0.0
         for k in range(4):
-            p = neighbours[c, k]
-            q = neighbours[c, (k + 1) % 4]
-            ux = position[p, 0] - sx
-            uy = position[p, 1] - sy
-            uz = position[p, 2] - sz
-            vx = position[q, 0] - sx
-            vy = position[q, 1] - sy
-            vz = position[q, 2] - sz
+            p = neighbours[flat_index(c, 4, k)]
+            q = neighbours[flat_index(c, 4, (k + 1) % 4)]
+            ux = position[flat_index(p, 3, 0)] - sx
+            uy = position[flat_index(p, 3, 1)] - sy
+            uz = position[flat_index(p, 3, 2)] - sz
+            vx = position[flat_index(q, 3, 0)] - sx
+            vy = position[flat_index(q, 3, 1)] - sy
+            vz = position[flat_index(q, 3, 2)] - sz
             ax += uy * vz - uz * vy  # Eq 3
             ay += uz * vx - ux * vz
             az += ux * vy - uy * vx
-        area[c, 0] = ax  # Eq 4
-        area[c, 1] = ay
-        area[c, 2] = az
-        force[c, 0] = -pressure * ax  # Eq 5
-        force[c, 1] = -pressure * ay
-        force[c, 2] = -pressure * az
+        area[flat_index(c, 3, 0)] = ax  # Eq 4
+        area[flat_index(c, 3, 1)] = ay
+        area[flat_index(c, 3, 2)] = az
+        force[flat_index(c, 3, 0)] = -pressure * ax  # Eq 5
+        force[flat_index(c, 3, 1)] = -pressure * ay
+        force[flat_index(c, 3, 2)] = -pressure * az

@@ -114,7 +114,8 @@ def make_wall_chunk(
     (kernels/interactions.py) calls it for each chunk.
 
     The wall contacts of the particle-wall list's particles ``lo:hi``: each touching contact's force, torque, slip
-    and shear-kinematics work is added to its particle's row of the layer ``out`` (N, 8), in candidate order (a
+    and shear-kinematics work is added to its particle's row of the layer ``out`` (its flat view (N * 8,),
+    kernels/flat.py), in candidate order (a
     particle is in one chunk, so no writes race). Each contact keeps its shear history and u_n; its force and stored
     energy (read only between calls) are written when ``store_outputs``. A contact that opens, or whose wall is
     switched off (a plane not active, the membrane for a particle that has not passed it: foil spheres never do),
@@ -253,7 +254,7 @@ def make_wall_chunk(
                 add_to_row(
                     out, a, wfx, wfy, wfz,
                     arm * (ny * wfz - nz * wfy), arm * (nz * wfx - nx * wfz), arm * (nx * wfy - ny * wfx),
-                    slip, work,
+                    True, slip, work,
                 )
                 if DRIVE and w < n_planes and wall_motion[w] == DRIVEN:
                     plate_fz += wfz
