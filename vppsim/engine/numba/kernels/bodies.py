@@ -126,16 +126,20 @@ def make_body_kernel(
                     extra_work += layers[flat_index(row, SUM_SLOTS, KINEMATICS)]
                     for slot in range(SUM_SLOTS):
                         layers[flat_index(row, SUM_SLOTS, slot)] = 0.0
-                friction_dissipation[a] += slip
+                # the per-body ledgers are written only where they change (a ledger never holds -0.0, so adding a
+                # zero would leave it as it is): most bodies do not slip, most are not pressure centres
+                if slip != 0.0:
+                    friction_dissipation[a] += slip
             pfx = 0.0
             pfy = 0.0
             pfz = 0.0
+            centre = -1
             if PRESSURE:
-                c = centre_index[a]
-                if c >= 0:
-                    pfx = centre_force[flat_index(c, 3, 0)]
-                    pfy = centre_force[flat_index(c, 3, 1)]
-                    pfz = centre_force[flat_index(c, 3, 2)]
+                centre = centre_index[a]
+                if centre >= 0:
+                    pfx = centre_force[flat_index(centre, 3, 0)]
+                    pfy = centre_force[flat_index(centre, 3, 1)]
+                    pfz = centre_force[flat_index(centre, 3, 2)]
             kinematics_work_of_body[a] += extra_work
             fx += pfx
             fy += pfy
@@ -186,7 +190,7 @@ def make_body_kernel(
                     max_speed_sq = max(max_speed_sq, vx * vx + vy * vy + vz * vz)
                 if GRAVITY:
                     gravity_work[a] += mass[a] * weight_ratio[a] * gravity_z * dzs
-                if PRESSURE:
+                if PRESSURE and centre >= 0:
                     pressure_work[a] += pfx * dxs + pfy * dys + pfz * dzs
                 inv_i = 1.0 / inertia[a]
                 bx = tx * inv_i
@@ -217,7 +221,7 @@ def make_body_kernel(
                     position[flat_index(a, 3, 2)] += dzs
                     # the drive holds the body on its path against all interaction forces
                     drive_work[a] -= fz * dzs
-                    if PRESSURE:
+                    if PRESSURE and centre >= 0:
                         # pressure on a driven centre: the drive works against it (balance of its work)
                         pressure_work[a] += pfz * dzs
             sx = position[flat_index(a, 3, 0)] - reference[flat_index(a, 3, 0)]
