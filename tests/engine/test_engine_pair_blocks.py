@@ -1,6 +1,6 @@
 """The pair kernel over many contacts against the naive twin: one step of a packed cluster, every pair by hand.
 
-The pair kernel runs in blocks of ``PAIR_BLOCK`` touching pairs (gather, law, scatter; kernels/contacts.py) and in
+The pair kernel runs in blocks of ``BLOCK_WIDTH`` touching pairs (gather, law, scatter; kernels/contacts.py) and in
 one chunk per thread. A cluster of 216 granules of two materials, packed so that about 500 pairs touch, carries a
 shear history built over a few steps of random motion; then one more step is compared pair by pair with
 ``naive.sphere_sphere`` fed the same positions, velocities, spins and histories. So the comparison covers
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vppsim.engine.numba.kernels.contacts import PAIR_BLOCK
+from vppsim.engine.numba.kernels.contacts import BLOCK_WIDTH
 from vppsim_tests_seeds import seed as suite_seed
 
 RELATIVE = 1e-10
@@ -73,7 +73,7 @@ def test_pair_kernel_blocks_match_naive_twin(scenes, naive, threads):
 
     touching = len(expected_shear)
     print(f"{touching} touching pairs of {pairs.owner.size} listed; {dissipated:.3e} J slip in the step")
-    assert touching > 4 * PAIR_BLOCK  # several full blocks and a partial one
+    assert touching > 4 * BLOCK_WIDTH  # several full blocks and a partial one
     assert sim.pairs.chunk_start.shape[0] == threads + 1
     force_scale = float(np.abs(force).max())
     assert np.abs(bodies.force - force).max() < RELATIVE * force_scale

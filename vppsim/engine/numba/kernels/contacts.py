@@ -101,17 +101,14 @@ def add_to_row(out, a, fx, fy, fz, tx, ty, tz, slips, slip, work):
     out[flat_index(a, SUM_SLOTS, KINEMATICS)] += work
 
 
-#: Interactions per block of the pair and link kernels: a block is a flat array of rows of this many numbers (row r,
-#: column e at ``cell(r, e)``). Its gathered inputs and its results (:data:`BLOCK_ROWS` rows,
-#: 22 KiB) stay in the L1 cache between a kernel's three loops. Flat, not 2-D: the law's loop reads some rows of a
+#: Interactions (touching pairs, or links) per block of the pair and link kernels: a block is a flat array of rows of
+#: this many numbers (row r, column e at ``cell(r, e)``). Its gathered inputs and its results (:data:`BLOCK_ROWS`
+#: rows, 22 KiB) stay in the L1 cache between a kernel's three loops. Flat, not 2-D: the law's loop reads some rows of a
 #: block and writes others, and LLVM vectorises it only where it can tell the rows apart; 2-D, they lie a run-time
 #: row stride apart, which it must check at run time, and whether it then vectorised the loop turned on unrelated
 #: code around it (seen here: the link law ran scalar, and the link kernel 2.4x slower, after an edit of the
 #: kernel's indexing elsewhere). Flat, they lie a constant 64 numbers apart.
 BLOCK_WIDTH = 64
-
-#: Touching pairs per block of the pair kernel.
-PAIR_BLOCK = BLOCK_WIDTH
 
 
 @numba.njit(inline="always", cache=True)
@@ -260,7 +257,7 @@ def _gather_touching(
     here. ``position``, ``velocity``, ``spin``, ``shear`` and ``last_normal`` are flat views (kernels/flat.py).
     Returns (pairs in the block, the next entry of ``near`` to look at)."""
     n = 0
-    while k < hi and n < PAIR_BLOCK:
+    while k < hi and n < BLOCK_WIDTH:
         # unsigned pair and body indices: no fix-up for negative indices at every access (kernels/flat.py)
         p = np.uint64(near[k])
         i = np.uint64(owner[p])
@@ -369,14 +366,14 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
     given effects (EffectSet fields), compiled on its own: the interaction pass (kernels/interactions.py) calls it for
     each chunk.
 
-    The pairs ``near[lo:hi]`` (one chunk's near pairs, :func:`make_near_pairs`: every pair of the chunk that can touch in
-    this step, in list order): each touching pair's force, torque, slip and
-    shear-kinematics work is added to both bodies' rows of the layer ``out``, a flat view (N * 8,) (kernels/flat.py;
-    Newton's third law: one evaluation per pair), its history (shear force, normal) and u_n written, and its stored energy when
+    The pairs ``near[lo:hi]`` (one chunk's near pairs, :func:`make_near_pairs`: every pair of the chunk that can
+    touch in this step, in list order): each touching pair's force, torque, slip and shear-kinematics work is added
+    to both bodies' rows of the layer ``out``, a flat view (N * 8,) (kernels/flat.py; Newton's third law: one
+    evaluation per pair), its history (shear force, normal) and u_n written, and its stored energy when
     ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
     Returns the chunk's largest overlap ratio u_n / min(r_i, r_j).
 
-    The chunk runs in blocks of up to :data:`PAIR_BLOCK` touching pairs: a scalar loop gathers their inputs (the
+    The chunk runs in blocks of up to :data:`BLOCK_WIDTH` touching pairs: a scalar loop gathers their inputs (the
     indirect loads), the law runs on them as vectors, and a scalar loop scatters the results (the indirect adds),
     in pair order as before, so the forces, torques and histories are bit for bit those of a single loop (the
     stored energy and the shear-kinematics work may differ in the last bit: LLVM fuses their products otherwise).
@@ -406,7 +403,7 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
         elastic = pairs.elastic_energy
         chunk_max = 0.0
         block = np.empty(BLOCK_ROWS * BLOCK_WIDTH)
-        listed = np.empty(PAIR_BLOCK, dtype=np.int64)
+        listed = np.empty(BLOCK_WIDTH, dtype=np.int64)
         k = lo
         while k < hi:
             n, k = _gather_touching(

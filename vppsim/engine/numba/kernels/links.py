@@ -35,9 +35,6 @@ from vppsim.engine.numba.kernels.flat import flat_index
 from vppsim.engine.numba.laws import rotate_shear, shear_kinematics_work
 
 
-#: Links per block of the link kernel (gathered, computed and scattered in turn, as the pair kernel's blocks).
-LINK_BLOCK = BLOCK_WIDTH
-
 # Rows of a block: the rows it shares with the pair blocks (kernels/contacts.py: relative motion, shear history, the
 # law's results), then a link's own inputs and results.
 (
@@ -142,8 +139,8 @@ def make_link_chunk(foil_bending: bool):
     Links ``lo:hi``: each link's force, torque and shear-kinematics work is added to both particles' rows of the
     layer ``out`` (its flat view (N * 8,), kernels/flat.py), and the link's own history written; its outputs (force
     on the first particle, stored energy) when ``store_outputs`` (read only between calls: the time loop asks for
-    them on a call's last step). The chunk runs in blocks of :data:`LINK_BLOCK` links: gathered, computed as
-    vectors, scattered (the pair chunks' scheme).
+    them on a call's last step). The chunk runs in blocks of ``contacts.BLOCK_WIDTH`` links: gathered, computed
+    as vectors, scattered (the pair chunks' scheme).
     """
     FOIL_BENDING = foil_bending
 
@@ -167,8 +164,8 @@ def make_link_chunk(foil_bending: bool):
         half_compliance = 0.5 / ks if ks > 0.0 else 0.0  # a scene without foil links has k_s = 0
         kr = params.link_bending_stiffness
         block = np.empty(BLOCK_ROWS * BLOCK_WIDTH)
-        for start in range(lo, hi, LINK_BLOCK):
-            n = min(LINK_BLOCK, hi - start)
+        for start in range(lo, hi, BLOCK_WIDTH):
+            n = min(BLOCK_WIDTH, hi - start)
             _gather_links(
                 FOIL_BENDING, position, velocity, spin, radius, first, second, rest, shear, moment, last_normal,
                 start, n, block,

@@ -115,9 +115,9 @@ def make_wall_chunk(
 
     The wall contacts of the particle-wall list's particles ``lo:hi``: each touching contact's force, torque, slip
     and shear-kinematics work is added to its particle's row of the layer ``out`` (its flat view (N * 8,),
-    kernels/flat.py), in candidate order (a
-    particle is in one chunk, so no writes race). Each contact keeps its shear history and u_n; its force and stored
-    energy (read only between calls) are written when ``store_outputs``. A contact that opens, or whose wall is
+    kernels/flat.py), in candidate order (a particle is in one chunk, so no writes race). Each contact keeps its
+    shear history and u_n; its force and stored energy (read only between calls) are written when
+    ``store_outputs``. A contact that opens, or whose wall is
     switched off (a plane not active, the membrane for a particle that has not passed it: foil spheres never do),
     clears its slots whenever that happens. A driven plate's force on a particle does work on it: the drive's, booked
     in that particle's ``drive_work``.
