@@ -116,11 +116,11 @@ def cell(row, e):
     """Index of row ``row``, column ``e`` (the block's e-th interaction) in a flat block."""
     return flat_index(row, BLOCK_WIDTH, e)
 
-# Rows of a block. The first ones the pair and link blocks share: the relative motion and the shear history with
-# the normal it was last turned to (:func:`gather_motion`, :func:`rotated_shear_and_slip_velocity`), and the law's
-# results for the scatter (:func:`store_interaction`, :func:`scatter_interaction`): the new normal and shear
-# history, the force on the first body (i of a pair, a of a link), n x F, the two torque arms and each body's half
-# of the shear-kinematics work.
+# Rows of a block. The first ones the pair and link blocks share: the relative motion (:func:`gather_relative_motion`),
+# a pair's shear history with the normal it was last turned to (:func:`gather_motion`; a link's law reads its own
+# history in place, kernels/links.py), and the law's results for the scatter (:func:`store_interaction`,
+# :func:`scatter_interaction`): the new normal and shear history, the force on the first body (i of a pair, a of a
+# link), n x F, the two torque arms and each body's half of the shear-kinematics work.
 (
     VELOCITY_X, VELOCITY_Y, VELOCITY_Z, SPIN_SUM_X, SPIN_SUM_Y, SPIN_SUM_Z, SPIN_ARM_X, SPIN_ARM_Y, SPIN_ARM_Z,
     HISTORY_X, HISTORY_Y, HISTORY_Z, OLD_NORMAL_X, OLD_NORMAL_Y, OLD_NORMAL_Z,
@@ -154,10 +154,10 @@ def store_rows(target, q, block, row, e):
 
 
 @numba.njit(inline="always", cache=True)
-def gather_motion(block, e, velocity, spin, a, b, radius_a, radius_b, shear, last_normal, q):
-    """Load bodies a and b's relative motion (:func:`laws.relative_motion`: each body's velocity and spin once)
-    and interaction q's shear history and last normal into column ``e`` of the block's shared rows (every array a
-    flat view, kernels/flat.py); returns ω_b − ω_a (a link's bending)."""
+def gather_relative_motion(block, e, velocity, spin, a, b, radius_a, radius_b):
+    """Load bodies a and b's relative motion (:func:`laws.relative_motion`: each body's velocity and spin once) into
+    column ``e`` of the block's motion rows (``velocity``, ``spin``: flat views, kernels/flat.py); returns ω_b − ω_a
+    (a link's bending)."""
     dvx, dvy, dvz, sx, sy, sz, wx, wy, wz, dwx, dwy, dwz = relative_motion(velocity, spin, a, b, radius_a, radius_b)
     block[cell(VELOCITY_X, e)] = dvx
     block[cell(VELOCITY_Y, e)] = dvy
@@ -168,17 +168,24 @@ def gather_motion(block, e, velocity, spin, a, b, radius_a, radius_b, shear, las
     block[cell(SPIN_ARM_X, e)] = wx
     block[cell(SPIN_ARM_Y, e)] = wy
     block[cell(SPIN_ARM_Z, e)] = wz
-    load_rows(block, HISTORY_X, e, shear, q)
-    load_rows(block, OLD_NORMAL_X, e, last_normal, q)
     return dwx, dwy, dwz
 
 
 @numba.njit(inline="always", cache=True)
-def rotated_shear_and_slip_velocity(block, e, ox, oy, oz, nx, ny, nz, alpha, dt):
-    """For column ``e`` of a block: the shear history carried from the old normal (ox, oy, oz) to the new one
-    (ScGeom::precompute: the frame's turn, then its twist by the mean spin), and the tangential velocity the spring
-    sees (laws.tangential_velocity, Yade's avoidGranularRatcheting: translation x ``alpha``). Returns (rotated
-    history x, y, z, tangential velocity x, y, z, v_b − v_a x, y, z, ω_a + ω_b x, y, z, twist angle)."""
+def gather_motion(block, e, velocity, spin, a, b, radius_a, radius_b, shear, last_normal, q):
+    """:func:`gather_relative_motion`, and interaction q's shear history and last normal into column ``e`` of the
+    block's history rows (a pair: its index is indirect, so the law cannot load them itself)."""
+    gather_relative_motion(block, e, velocity, spin, a, b, radius_a, radius_b)
+    load_rows(block, HISTORY_X, e, shear, q)
+    load_rows(block, OLD_NORMAL_X, e, last_normal, q)
+
+
+@numba.njit(inline="always", cache=True)
+def rotated_shear_and_slip_velocity(block, e, hx, hy, hz, ox, oy, oz, nx, ny, nz, alpha, dt):
+    """For column ``e`` of a block: the shear history (hx, hy, hz) carried from the old normal (ox, oy, oz) to the new
+    one (ScGeom::precompute: the frame's turn, then its twist by the mean spin), and the tangential velocity the
+    spring sees (laws.tangential_velocity, Yade's avoidGranularRatcheting: translation x ``alpha``). Returns
+    (rotated history x, y, z, tangential velocity x, y, z, v_b − v_a x, y, z, ω_a + ω_b x, y, z, twist angle)."""
     dvx = block[cell(VELOCITY_X, e)]
     dvy = block[cell(VELOCITY_Y, e)]
     dvz = block[cell(VELOCITY_Z, e)]
@@ -186,9 +193,7 @@ def rotated_shear_and_slip_velocity(block, e, ox, oy, oz, nx, ny, nz, alpha, dt)
     sy = block[cell(SPIN_SUM_Y, e)]
     sz = block[cell(SPIN_SUM_Z, e)]
     twist = 0.5 * dt * (ox * sx + oy * sy + oz * sz)
-    rotated_x, rotated_y, rotated_z = rotate_shear(
-        block[cell(HISTORY_X, e)], block[cell(HISTORY_Y, e)], block[cell(HISTORY_Z, e)], ox, oy, oz, nx, ny, nz, twist
-    )
+    rotated_x, rotated_y, rotated_z = rotate_shear(hx, hy, hz, ox, oy, oz, nx, ny, nz, twist)
     # relative velocity of body 2 w.r.t. body 1 at the contact (c1 = R1 n, c2 = -R2 n)
     tx, ty, tz = tangential_velocity(
         dvx, dvy, dvz, block[cell(SPIN_ARM_X, e)], block[cell(SPIN_ARM_Y, e)], block[cell(SPIN_ARM_Z, e)],
@@ -223,13 +228,10 @@ def store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, arm_fir
 
 
 @numba.njit(inline="always", cache=True)
-def scatter_interaction(block, e, q, a, b, shear, last_normal, out, slip_each, with_moment, mx, my, mz):
-    """Write interaction q's history (shear force, normal) from column ``e`` of a block, and add its force, torques,
-    slip and work to bodies a's and b's rows of the layer ``out`` (every array a flat view, kernels/flat.py).
-    ``with_moment`` (a constant): a foil link, which never slips, and whose bending moment (mx, my, mz; zero
-    without bending) is taken from a's torque and added to b's."""
-    store_rows(shear, q, block, SHEAR_X, e)
-    store_rows(last_normal, q, block, NORMAL_X, e)
+def scatter_interaction(block, e, a, b, out, slip_each, with_moment, mx, my, mz):
+    """Add the force, torques, slip and work of column ``e`` of a block to bodies a's and b's rows of the layer
+    ``out`` (a flat view, kernels/flat.py). ``with_moment`` (a constant): a foil link, which never slips, and whose
+    bending moment (mx, my, mz; zero without bending) is taken from a's torque and added to b's."""
     fx = block[cell(FORCE_ON_FIRST_X, e)]
     fy = block[cell(FORCE_ON_FIRST_Y, e)]
     fz = block[cell(FORCE_ON_FIRST_Z, e)]
@@ -322,7 +324,8 @@ def _pair_law(hertz_mindlin, friction, block, n, dt):
         dvx = dvy = dvz = sx = sy = sz = 0.0
         if friction:
             rotated_x, rotated_y, rotated_z, tx, ty, tz, dvx, dvy, dvz, sx, sy, sz, _ = rotated_shear_and_slip_velocity(
-                block, e, block[cell(OLD_NORMAL_X, e)], block[cell(OLD_NORMAL_Y, e)], block[cell(OLD_NORMAL_Z, e)],
+                block, e, block[cell(HISTORY_X, e)], block[cell(HISTORY_Y, e)], block[cell(HISTORY_Z, e)],
+                block[cell(OLD_NORMAL_X, e)], block[cell(OLD_NORMAL_Y, e)], block[cell(OLD_NORMAL_Z, e)],
                 nx, ny, nz, alpha, dt,
             )
         normal_force, fsx, fsy, fsz, slip, energy = contact_force(
@@ -356,7 +359,9 @@ def _scatter(block, n, listed, owner, other, penetration, shear, last_normal, el
         largest = max(largest, block[cell(OVERLAP_RATIO, e)])
         if store_energy:
             elastic[q] = block[cell(ENERGY, e)]
-        scatter_interaction(block, e, q, i, j, shear, last_normal, out, block[cell(SLIP_EACH, e)], False, 0.0, 0.0, 0.0)
+        store_rows(shear, q, block, SHEAR_X, e)
+        store_rows(last_normal, q, block, NORMAL_X, e)
+        scatter_interaction(block, e, i, j, out, block[cell(SLIP_EACH, e)], False, 0.0, 0.0, 0.0)
     return largest
 
 

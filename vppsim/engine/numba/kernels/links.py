@@ -16,16 +16,12 @@ from vppsim.engine.numba.compile import compile_variant
 from vppsim.engine.numba.kernels.contacts import (
     BLOCK_WIDTH,
     FORCE_ON_FIRST_X,
-    OLD_NORMAL_X,
-    OLD_NORMAL_Y,
-    OLD_NORMAL_Z,
     SHARED_ROWS,
     SHEAR_X,
     SHEAR_Y,
     SHEAR_Z,
     cell,
-    gather_motion,
-    load_rows,
+    gather_relative_motion,
     rotated_shear_and_slip_velocity,
     scatter_interaction,
     store_interaction,
@@ -35,21 +31,21 @@ from vppsim.engine.numba.kernels.flat import flat_index
 from vppsim.engine.numba.laws import rotate_shear, shear_kinematics_work
 
 
-# Rows of a block: the rows it shares with the pair blocks (kernels/contacts.py: relative motion, shear history, the
-# law's results), then a link's own inputs and results.
+# Rows of a block: the rows it shares with the pair blocks (kernels/contacts.py: relative motion, the law's
+# results), then a link's own inputs and results. A link's history (shear force, normal, bending moment) and rest
+# length are not in the block: links ``lo + e`` lie one after another, so the law reads and writes them in their
+# own arrays, as vectors (a pair's index is indirect, so its gather loads them).
 (
-    BRANCH_X, BRANCH_Y, BRANCH_Z, RADIUS_A, RADIUS_B, REST_LENGTH, SPIN_DIFF_X, SPIN_DIFF_Y, SPIN_DIFF_Z,
+    BRANCH_X, BRANCH_Y, BRANCH_Z, RADIUS_A, RADIUS_B, SPIN_DIFF_X, SPIN_DIFF_Y, SPIN_DIFF_Z,
     MOMENT_X, MOMENT_Y, MOMENT_Z, STIFFNESS, OVERLAP,
-) = range(SHARED_ROWS, SHARED_ROWS + 14)
-BLOCK_ROWS = SHARED_ROWS + 14
+) = range(SHARED_ROWS, SHARED_ROWS + 13)
+BLOCK_ROWS = SHARED_ROWS + 13
 
 
 @numba.njit(inline="always", cache=True)
-def _gather_links(
-    bending, position, velocity, spin, radius, first, second, rest, shear, moment, last_normal, lo, n, block
-):
-    """Load links ``lo:lo+n``'s geometry, relative motion and history into ``block``'s input rows (the (·, 3)
-    arrays as flat views, kernels/flat.py)."""
+def _gather_links(bending, position, velocity, spin, radius, first, second, lo, n, block):
+    """Load links ``lo:lo+n``'s geometry and relative motion into ``block``'s input rows (the (·, 3) arrays as flat
+    views, kernels/flat.py)."""
     for e in range(n):
         # unsigned link and body indices: Numba then indexes without its fix-up for negative indices (a shift, a mask
         # and an add per access; measured in the links' former two-pass kernel: 51 -> 47 ns a link, best of 41 windows)
@@ -63,20 +59,20 @@ def _gather_links(
         block[cell(BRANCH_Z, e)] = position[flat_index(b, 3, 2)] - position[flat_index(a, 3, 2)]
         block[cell(RADIUS_A, e)] = ra
         block[cell(RADIUS_B, e)] = rb
-        block[cell(REST_LENGTH, e)] = rest[q]
-        dwx, dwy, dwz = gather_motion(block, e, velocity, spin, a, b, ra, rb, shear, last_normal, q)
+        dwx, dwy, dwz = gather_relative_motion(block, e, velocity, spin, a, b, ra, rb)
         if bending:
             block[cell(SPIN_DIFF_X, e)] = dwx
             block[cell(SPIN_DIFF_Y, e)] = dwy
             block[cell(SPIN_DIFF_Z, e)] = dwz
-            load_rows(block, MOMENT_X, e, moment, q)
 
 
 @numba.njit(inline="always", cache=True)
-def _link_law(bending, block, n, dt, kn_tension, kn_compression, ks, kr):
-    """The link law for the ``n`` links of ``block``, from its input rows to its result rows; vectorised by LLVM
-    like the pair law (no indirect access, no loop-carried value)."""
+def _link_law(bending, block, n, lo, rest, shear, moment, last_normal, dt, kn_tension, kn_compression, ks, kr):
+    """The link law for links ``lo:lo+n``, from ``block``'s input rows to its result rows; each link's history (the
+    flat views ``shear``, ``moment``, ``last_normal``) read and written in place. Vectorised by LLVM like the pair
+    law (no indirect access, no loop-carried value)."""
     for e in range(n):
+        q = np.uint64(lo + e)
         dx = block[cell(BRANCH_X, e)]
         dy = block[cell(BRANCH_Y, e)]
         dz = block[cell(BRANCH_Z, e)]
@@ -88,18 +84,19 @@ def _link_law(bending, block, n, dt, kn_tension, kn_compression, ks, kr):
         ra = block[cell(RADIUS_A, e)]
         rb = block[cell(RADIUS_B, e)]
         alpha = (ra + rb) * inv_dist
-        un = block[cell(REST_LENGTH, e)] - dist
+        un = rest[q] - dist
         kn = kn_compression if un > 0.0 else kn_tension
         normal_force = kn * un
-        ox = block[cell(OLD_NORMAL_X, e)]
-        oy = block[cell(OLD_NORMAL_Y, e)]
-        oz = block[cell(OLD_NORMAL_Z, e)]
+        ox = last_normal[flat_index(q, 3, 0)]
+        oy = last_normal[flat_index(q, 3, 1)]
+        oz = last_normal[flat_index(q, 3, 2)]
         if ox == 0.0 and oy == 0.0 and oz == 0.0:
             ox = nx
             oy = ny
             oz = nz
         rotated_x, rotated_y, rotated_z, tx, ty, tz, dvx, dvy, dvz, sx, sy, sz, twist = rotated_shear_and_slip_velocity(
-            block, e, ox, oy, oz, nx, ny, nz, alpha, dt
+            block, e, shear[flat_index(q, 3, 0)], shear[flat_index(q, 3, 1)], shear[flat_index(q, 3, 2)],
+            ox, oy, oz, nx, ny, nz, alpha, dt,
         )
         fsx = rotated_x - ks * tx * dt
         fsy = rotated_y - ks * ty * dt
@@ -114,21 +111,33 @@ def _link_law(bending, block, n, dt, kn_tension, kn_compression, ks, kr):
             block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, ra - 0.5 * geometric_overlap,
             rb - 0.5 * geometric_overlap, work_each,
         )
+        shear[flat_index(q, 3, 0)] = fsx
+        shear[flat_index(q, 3, 1)] = fsy
+        shear[flat_index(q, 3, 2)] = fsz
+        last_normal[flat_index(q, 3, 0)] = nx
+        last_normal[flat_index(q, 3, 1)] = ny
+        last_normal[flat_index(q, 3, 2)] = nz
         block[cell(STIFFNESS, e)] = kn
         block[cell(OVERLAP, e)] = un
         if bending:
             # incremental bending moment from the tangential relative spin, carried with the frame
             mx, my, mz = rotate_shear(
-                block[cell(MOMENT_X, e)], block[cell(MOMENT_Y, e)], block[cell(MOMENT_Z, e)],
+                moment[flat_index(q, 3, 0)], moment[flat_index(q, 3, 1)], moment[flat_index(q, 3, 2)],
                 ox, oy, oz, nx, ny, nz, twist,
             )
             dwx = block[cell(SPIN_DIFF_X, e)]
             dwy = block[cell(SPIN_DIFF_Y, e)]
             dwz = block[cell(SPIN_DIFF_Z, e)]
             wn = dwx * nx + dwy * ny + dwz * nz
-            block[cell(MOMENT_X, e)] = mx - kr * (dwx - wn * nx) * dt
-            block[cell(MOMENT_Y, e)] = my - kr * (dwy - wn * ny) * dt
-            block[cell(MOMENT_Z, e)] = mz - kr * (dwz - wn * nz) * dt
+            mx -= kr * (dwx - wn * nx) * dt
+            my -= kr * (dwy - wn * ny) * dt
+            mz -= kr * (dwz - wn * nz) * dt
+            moment[flat_index(q, 3, 0)] = mx
+            moment[flat_index(q, 3, 1)] = my
+            moment[flat_index(q, 3, 2)] = mz
+            block[cell(MOMENT_X, e)] = mx
+            block[cell(MOMENT_Y, e)] = my
+            block[cell(MOMENT_Z, e)] = mz
 
 
 @functools.lru_cache(maxsize=None)
@@ -166,11 +175,10 @@ def make_link_chunk(foil_bending: bool):
         block = np.empty(BLOCK_ROWS * BLOCK_WIDTH)
         for start in range(lo, hi, BLOCK_WIDTH):
             n = min(BLOCK_WIDTH, hi - start)
-            _gather_links(
-                FOIL_BENDING, position, velocity, spin, radius, first, second, rest, shear, moment, last_normal,
-                start, n, block,
+            _gather_links(FOIL_BENDING, position, velocity, spin, radius, first, second, start, n, block)
+            _link_law(
+                FOIL_BENDING, block, n, start, rest, shear, moment, last_normal, dt, kn_tension, kn_compression, ks, kr
             )
-            _link_law(FOIL_BENDING, block, n, dt, kn_tension, kn_compression, ks, kr)
             for e in range(n):
                 q = np.uint64(start + e)
                 a = np.uint64(first[q])
@@ -182,8 +190,7 @@ def make_link_chunk(foil_bending: bool):
                     mx = block[cell(MOMENT_X, e)]
                     my = block[cell(MOMENT_Y, e)]
                     mz = block[cell(MOMENT_Z, e)]
-                    store_rows(moment, q, block, MOMENT_X, e)
-                scatter_interaction(block, e, q, a, b, shear, last_normal, out, 0.0, True, mx, my, mz)
+                scatter_interaction(block, e, a, b, out, 0.0, True, mx, my, mz)
                 if store_outputs:
                     store_rows(force_out, q, block, FORCE_ON_FIRST_X, e)
                     kn = block[cell(STIFFNESS, e)]
