@@ -151,29 +151,58 @@ def make_body_kernel(
                 torque[flat_index(a, 3, 0)] = tx
                 torque[flat_index(a, 3, 1)] = ty
                 torque[flat_index(a, 3, 2)] = tz
+            # each value read once into a local and the position's new value kept for the shift below: LLVM cannot
+            # tell the arrays apart, so it reads a value again after every store in between (measured, the Table-1
+            # drive's body pass alone on one thread, best of 9 windows of 200 calls: 76 -> 70 and 73 -> 67 us)
+            px = position[flat_index(a, 3, 0)]
+            py = position[flat_index(a, 3, 1)]
+            pz = position[flat_index(a, 3, 2)]
             state = motion[a]
             if state == FREE:
-                inv_m = 1.0 / mass[a]
+                m = mass[a]
+                inv_m = 1.0 / m
                 ax = fx * inv_m
                 ay = fy * inv_m
                 az = fz * inv_m
+                ratio = 1.0
                 if GRAVITY:
-                    az += gravity_z * weight_ratio[a]  # the weight is the physical mass x g
+                    ratio = weight_ratio[a]
+                    az += gravity_z * ratio  # the weight is the physical mass x g
                 vx0 = velocity[flat_index(a, 3, 0)]
                 vy0 = velocity[flat_index(a, 3, 1)]
                 vz0 = velocity[flat_index(a, 3, 2)]
+                inertia_a = inertia[a]
+                inv_i = 1.0 / inertia_a
+                bx = tx * inv_i
+                by = ty * inv_i
+                bz = tz * inv_i
+                wx0 = spin[flat_index(a, 3, 0)]
+                wy0 = spin[flat_index(a, 3, 1)]
+                wz0 = spin[flat_index(a, 3, 2)]
                 if LOCAL_DAMPING:
                     dax = _damp(ax, vx0, dt, lam)
                     day = _damp(ay, vy0, dt, lam)
                     daz = _damp(az, vz0, dt, lam)
-                    # work of the damping force over the step, m (a - a_damped)·v_mean dt
+                    dbx = _damp(bx, wx0, dt, lam)
+                    dby = _damp(by, wy0, dt, lam)
+                    dbz = _damp(bz, wz0, dt, lam)
+                    # work of the damping force over the step, m (a - a_damped)·v_mean dt, and of its torque
                     vmx = vx0 + 0.5 * dt * dax
                     vmy = vy0 + 0.5 * dt * day
                     vmz = vz0 + 0.5 * dt * daz
-                    damping_dissipation[a] += mass[a] * dt * ((ax - dax) * vmx + (ay - day) * vmy + (az - daz) * vmz)
+                    translational = m * dt * ((ax - dax) * vmx + (ay - day) * vmy + (az - daz) * vmz)
+                    rotational = inertia_a * dt * (
+                        (bx - dbx) * (wx0 + 0.5 * dt * dbx)
+                        + (by - dby) * (wy0 + 0.5 * dt * dby)
+                        + (bz - dbz) * (wz0 + 0.5 * dt * dbz)
+                    )
+                    damping_dissipation[a] = damping_dissipation[a] + translational + rotational
                     ax = dax
                     ay = day
                     az = daz
+                    bx = dbx
+                    by = dby
+                    bz = dbz
                 vx = vx0 + dt * ax
                 vy = vy0 + dt * ay
                 vz = vz0 + dt * az
@@ -183,50 +212,35 @@ def make_body_kernel(
                 dxs = vx * dt
                 dys = vy * dt
                 dzs = vz * dt
-                position[flat_index(a, 3, 0)] += dxs
-                position[flat_index(a, 3, 1)] += dys
-                position[flat_index(a, 3, 2)] += dzs
+                px += dxs
+                py += dys
+                pz += dzs
+                position[flat_index(a, 3, 0)] = px
+                position[flat_index(a, 3, 1)] = py
+                position[flat_index(a, 3, 2)] = pz
                 if GRANULAR_CONTACT:
                     max_speed_sq = max(max_speed_sq, vx * vx + vy * vy + vz * vz)
                 if GRAVITY:
-                    gravity_work[a] += mass[a] * weight_ratio[a] * gravity_z * dzs
+                    gravity_work[a] += m * ratio * gravity_z * dzs
                 if PRESSURE and centre >= 0:
                     pressure_work[a] += pfx * dxs + pfy * dys + pfz * dzs
-                inv_i = 1.0 / inertia[a]
-                bx = tx * inv_i
-                by = ty * inv_i
-                bz = tz * inv_i
-                if LOCAL_DAMPING:
-                    wx0 = spin[flat_index(a, 3, 0)]
-                    wy0 = spin[flat_index(a, 3, 1)]
-                    wz0 = spin[flat_index(a, 3, 2)]
-                    dbx = _damp(bx, wx0, dt, lam)
-                    dby = _damp(by, wy0, dt, lam)
-                    dbz = _damp(bz, wz0, dt, lam)
-                    damping_dissipation[a] += inertia[a] * dt * (
-                        (bx - dbx) * (wx0 + 0.5 * dt * dbx)
-                        + (by - dby) * (wy0 + 0.5 * dt * dby)
-                        + (bz - dbz) * (wz0 + 0.5 * dt * dbz)
-                    )
-                    bx = dbx
-                    by = dby
-                    bz = dbz
-                spin[flat_index(a, 3, 0)] += dt * bx
-                spin[flat_index(a, 3, 1)] += dt * by
-                spin[flat_index(a, 3, 2)] += dt * bz
+                spin[flat_index(a, 3, 0)] = wx0 + dt * bx
+                spin[flat_index(a, 3, 1)] = wy0 + dt * by
+                spin[flat_index(a, 3, 2)] = wz0 + dt * bz
             elif state == DRIVEN:
                 if DRIVE:
                     velocity[flat_index(a, 3, 2)] = drive_velocity
                     dzs = drive_velocity * dt
-                    position[flat_index(a, 3, 2)] += dzs
+                    pz += dzs
+                    position[flat_index(a, 3, 2)] = pz
                     # the drive holds the body on its path against all interaction forces
                     drive_work[a] -= fz * dzs
                     if PRESSURE and centre >= 0:
                         # pressure on a driven centre: the drive works against it (balance of its work)
                         pressure_work[a] += pfz * dzs
-            sx = position[flat_index(a, 3, 0)] - reference[flat_index(a, 3, 0)]
-            sy = position[flat_index(a, 3, 1)] - reference[flat_index(a, 3, 1)]
-            sz = position[flat_index(a, 3, 2)] - reference[flat_index(a, 3, 2)]
+            sx = px - reference[flat_index(a, 3, 0)]
+            sy = py - reference[flat_index(a, 3, 1)]
+            sz = pz - reference[flat_index(a, 3, 2)]
             max_shift_sq = max(max_shift_sq, sx * sx + sy * sy + sz * sz)
         return max_shift_sq, max_speed_sq
 
