@@ -39,11 +39,9 @@ class SimulationUnstable(RuntimeError):
 #: Energy ledger (J): cumulative works and dissipations since the simulation began, under the driver's names.
 Ledger = namedtuple("Ledger", LEDGER_NAMES)
 
-#: Per-body accumulators of the ledger (cumulative J); a removed particle's share stays in the ledger.
-ACCUMULATED_NAMES = (
-    "friction_dissipation", "damping_dissipation", "drive_work", "pressure_work", "gravity_work",
-    "shear_kinematics_work",
-)
+#: Per-body accumulators of the ledger (cumulative J); a removed particle's share stays in the ledger. The
+#: shear-kinematics work is booked in total (:attr:`Simulation.shear_kinematics_work`): the ledger needs no more.
+ACCUMULATED_NAMES = ("friction_dissipation", "damping_dissipation", "drive_work", "pressure_work", "gravity_work")
 
 
 class Simulation:
@@ -86,6 +84,7 @@ class Simulation:
         self.interaction_sums = np.zeros((0, 0, SUM_SLOTS))
         self._needs_rebuild = True
         self._removed = dict.fromkeys(ACCUMULATED_NAMES, 0.0)
+        self.shear_kinematics_work = 0.0  # J, cumulative: what the contacts' and links' shear kinematics put in
         self._energy_offset = 0.0
         self._energy_offset = -self._stored_energy()
         # Contacts present at t = 0 are first evaluated by step 0; their energy is booked then (see advance).
@@ -148,7 +147,7 @@ class Simulation:
     # -- restart -------------------------------------------------------------------------------------
     _STATE_TUPLES = ("bodies", "materials", "pairs", "links", "centres", "walls")
     _STATE_SCALARS = ("time", "steps", "particle_steps", "neighbour_builds", "_needs_rebuild", "_energy_offset",
-                      "_initial_elastic_pending", "_removed")
+                      "_initial_elastic_pending", "_removed", "shear_kinematics_work")
 
     def save_state(self, directory: str) -> None:
         """Write the whole engine state into ``directory``: ``engine.npz`` (every array of the state tuples, bit
@@ -210,7 +209,7 @@ class Simulation:
         return self.threads if self.parallel else 1
 
     def _interaction_sums(self) -> np.ndarray:
-        """The pair, link and wall kernels' per-chunk sums, (chunks, N, 8).
+        """The pair, link and wall kernels' per-chunk sums, (chunks, N, 7).
         They are zero between steps (the body kernel clears what it adds), so a new shape starts from zeros."""
         shape = (self._chunk_count(), self.bodies.radius.shape[0], SUM_SLOTS)
         if self.interaction_sums.shape != shape:
@@ -244,7 +243,7 @@ class Simulation:
             c = self.controls
             controls = engine_state.Controls(self.time, **vars(c))
             first_step = self._initial_elastic_pending
-            steps, status, max_overlap = advance(
+            steps, status, max_overlap, kinematics_work = advance(
                 self.bodies, self._chunked_pairs(), self._interaction_sums(), self.links, self.centres, self.walls,
                 self.params, controls, 1 if first_step else n_steps - done, self.max_overlap_ratio,
             )
@@ -253,6 +252,7 @@ class Simulation:
                 self._energy_offset -= self.elastic_energy()
                 self._initial_elastic_pending = False
             done += steps
+            self.shear_kinematics_work += kinematics_work
             self.steps += steps
             self.particle_steps += steps * self.bodies.radius.shape[0]
             self.time += steps * self.params.time_step
@@ -337,7 +337,7 @@ class Simulation:
         drive = float(b.drive_work.sum()) + gone["drive_work"]
         friction = float(b.friction_dissipation.sum()) + gone["friction_dissipation"]
         damping = float(b.damping_dissipation.sum()) + gone["damping_dissipation"]
-        kinematics = float(b.shear_kinematics_work.sum()) + gone["shear_kinematics_work"]
+        kinematics = self.shear_kinematics_work
         kinetic = self.kinetic_energy()
         elastic = self.elastic_energy()
         works = gravity + pressure + drive + kinematics

@@ -42,7 +42,6 @@ class Bodies(NamedTuple):
     drive_work: np.ndarray  # (N,) J, cumulative work of the drive through this particle
     pressure_work: np.ndarray  # (N,) J, cumulative
     gravity_work: np.ndarray  # (N,) J, cumulative
-    shear_kinematics_work: np.ndarray  # (N,) J, cumulative, half of each contact's and link's share
 
 
 class Materials(NamedTuple):
@@ -170,7 +169,6 @@ def make_bodies(scene: Scene) -> Bodies:
         drive_work=np.zeros(n),
         pressure_work=np.zeros(n),
         gravity_work=np.zeros(n),
-        shear_kinematics_work=np.zeros(n),
     )
 
 

@@ -1,9 +1,9 @@
 """The compiled time loop, specialised per EffectSet (an absent effect is compiled out, so it costs nothing).
 
 ``build_advance(effects)`` returns ``advance(bodies, pairs, sums, links, centres, walls, params, controls,
-max_steps, max_overlap_ratio) -> (steps_done, status, max_overlap)``; ``sums`` (chunks, N, 8) are the interaction
-pass's per-chunk sums (zero between calls). It runs many steps per call
-and returns early when the neighbour list must be rebuilt or the overlap guard trips. Flags are closure
+max_steps, max_overlap_ratio) -> (steps_done, status, max_overlap, shear-kinematics work of the steps [J])``;
+``sums`` (chunks, N, 7) are the interaction pass's per-chunk sums (zero between calls). It runs many steps per
+call and returns early when the neighbour list must be rebuilt or the overlap guard trips. Flags are closure
 constants (Numba prunes their dead branches); all values are arguments, so a sweep compiles once.
 """
 
@@ -77,6 +77,7 @@ def build_advance(effects: EffectSet, parallel: bool = True):
         near_end = np.empty(sums.shape[0], dtype=np.int64)
         drift = 0.0
         steps_since_gathering = 0
+        kinematics_work = 0.0  # summed step by step, each step's in chunk order (kernels/interactions.py)
         if GRANULAR_CONTACT:
             near_pairs(bodies, pairs, near, near_end, near_margin)
         for step in range(max_steps):
@@ -99,9 +100,10 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                 ) / dt
             if WALLS and FILL_MEMBRANE:
                 pass_membrane(bodies.kind, bodies.entered, bodies.position, bodies.radius, controls.membrane_height)
-            max_overlap = interaction_forces(
+            max_overlap, step_work = interaction_forces(
                 bodies, pairs, near, near_end, sums, links, centres, walls, params, p, drive_velocity, last_step
             )
+            kinematics_work += step_work
             shift_sq, speed_sq = advance_bodies(
                 bodies, sums, centres, params, controls.gravity_z, drive_velocity, last_step
             )
@@ -126,10 +128,10 @@ def build_advance(effects: EffectSet, parallel: bool = True):
                         if abs(plate_points[w, 2] - walls.reference_point[w, 2]) > half_skin:
                             plate_moved_far = True
             if max_overlap > max_overlap_ratio:
-                return step + 1, OVERLAP_GUARD, max_overlap
+                return step + 1, OVERLAP_GUARD, max_overlap, kinematics_work
             if shift_sq > half_skin_sq or plate_moved_far:
-                return step + 1, REBUILD_NEIGHBOURS, max_overlap
-        return max_steps, FINISHED, max_overlap
+                return step + 1, REBUILD_NEIGHBOURS, max_overlap, kinematics_work
+        return max_steps, FINISHED, max_overlap, kinematics_work
 
     advance = with_globals(advance, kernels)
     return compile_variant(advance, False, kernels_parallel=parallel, **dataclasses.asdict(effects))

@@ -17,7 +17,6 @@ from vppsim.engine.numba.kernels.contacts import (
     FORCE_X,
     FORCE_Y,
     FORCE_Z,
-    KINEMATICS,
     SLIP,
     SUM_SLOTS,
     TORQUE_X,
@@ -61,7 +60,7 @@ def make_body_kernel(
     effects (each flag is the EffectSet field of that name; the speed is computed with granular contact only, for
     the near pairs of contacts.make_near_pairs, else 0).
 
-    ``sums`` (chunks, N, 8) holds what the pair, link and wall kernels added per chunk (kernels/contacts.py); each
+    ``sums`` (chunks, N, 7) holds what the pair, link and wall kernels added per chunk (kernels/contacts.py); each
     body adds its rows in chunk order and clears them. Each body's force and torque are read only between calls
     and written when ``store_outputs`` (the time loop asks on a call's last step).
     """
@@ -92,7 +91,6 @@ def make_body_kernel(
         drive_work = bodies.drive_work
         pressure_work = bodies.pressure_work
         gravity_work = bodies.gravity_work
-        kinematics_work_of_body = bodies.shear_kinematics_work
         n_chunks = sums.shape[0]
         layers = sums.reshape(-1)
         centre_force = centres.force.reshape(-1)
@@ -108,7 +106,6 @@ def make_body_kernel(
             tx = 0.0
             ty = 0.0
             tz = 0.0
-            extra_work = 0.0  # shear kinematics work of this body's contacts and links (half of each pair's)
             if INTERACTIONS:
                 # the pair, link and wall kernels' layers, in chunk order, each cleared for the next step; indexed
                 # element by element: a row view and its slice assignment cost as much again (measured: 120 against
@@ -123,7 +120,6 @@ def make_body_kernel(
                     ty += layers[flat_index(row, SUM_SLOTS, TORQUE_Y)]
                     tz += layers[flat_index(row, SUM_SLOTS, TORQUE_Z)]
                     slip += layers[flat_index(row, SUM_SLOTS, SLIP)]
-                    extra_work += layers[flat_index(row, SUM_SLOTS, KINEMATICS)]
                     for slot in range(SUM_SLOTS):
                         layers[flat_index(row, SUM_SLOTS, slot)] = 0.0
                 # the per-body ledgers are written only where they change (a ledger never holds -0.0, so adding a
@@ -140,7 +136,6 @@ def make_body_kernel(
                     pfx = centre_force[flat_index(centre, 3, 0)]
                     pfy = centre_force[flat_index(centre, 3, 1)]
                     pfz = centre_force[flat_index(centre, 3, 2)]
-            kinematics_work_of_body[a] += extra_work
             fx += pfx
             fy += pfy
             fz += pfz

@@ -80,16 +80,17 @@ def balanced_chunks(penetration, n_chunks):
     return bounds
 
 
-#: Slots of a body's row in the interaction sums (Simulation.interaction_sums): force, torque, friction dissipation
-#: and shear-kinematics work of the step's contacts, each body's share.
-FORCE_X, FORCE_Y, FORCE_Z, TORQUE_X, TORQUE_Y, TORQUE_Z, SLIP, KINEMATICS = range(8)
-SUM_SLOTS = 8
+#: Slots of a body's row in the interaction sums (Simulation.interaction_sums): force, torque and friction
+#: dissipation of the step's contacts, each body's share. The shear-kinematics work, which the ledger needs only in
+#: total, is summed per chunk instead (each chunk function returns its own).
+FORCE_X, FORCE_Y, FORCE_Z, TORQUE_X, TORQUE_Y, TORQUE_Z, SLIP = range(7)
+SUM_SLOTS = 7
 
 
 @numba.njit(inline="always", cache=True)
-def add_to_row(out, a, fx, fy, fz, tx, ty, tz, slips, slip, work):
-    """Add a force, a torque, a slip dissipation (where ``slips``, a constant: a foil link never slips) and a
-    shear-kinematics work to body a's row of a layer of the interaction sums, ``out`` its flat view (N * 8,)."""
+def add_to_row(out, a, fx, fy, fz, tx, ty, tz, slips, slip):
+    """Add a force, a torque and a slip dissipation (where ``slips``, a constant: a foil link never slips) to body
+    a's row of a layer of the interaction sums, ``out`` its flat view (N * 7,)."""
     out[flat_index(a, SUM_SLOTS, FORCE_X)] += fx
     out[flat_index(a, SUM_SLOTS, FORCE_Y)] += fy
     out[flat_index(a, SUM_SLOTS, FORCE_Z)] += fz
@@ -98,7 +99,6 @@ def add_to_row(out, a, fx, fy, fz, tx, ty, tz, slips, slip, work):
     out[flat_index(a, SUM_SLOTS, TORQUE_Z)] += tz
     if slips:
         out[flat_index(a, SUM_SLOTS, SLIP)] += slip
-    out[flat_index(a, SUM_SLOTS, KINEMATICS)] += work
 
 
 #: Interactions (touching pairs, or links) per block of the pair and link kernels: a block is a flat array of rows of
@@ -120,12 +120,12 @@ def cell(row, e):
 # a pair's shear history with the normal it was last turned to (:func:`gather_motion`; a link's law reads its own
 # history in place, kernels/links.py), and the law's results for the scatter (:func:`store_interaction`,
 # :func:`scatter_interaction`): the new normal and shear history, the force on the first body (i of a pair, a of a
-# link), n x F, the two torque arms and each body's half of the shear-kinematics work.
+# link), n x F, the two torque arms and the shear-kinematics work.
 (
     VELOCITY_X, VELOCITY_Y, VELOCITY_Z, SPIN_SUM_X, SPIN_SUM_Y, SPIN_SUM_Z, SPIN_ARM_X, SPIN_ARM_Y, SPIN_ARM_Z,
     HISTORY_X, HISTORY_Y, HISTORY_Z, OLD_NORMAL_X, OLD_NORMAL_Y, OLD_NORMAL_Z,
     NORMAL_X, NORMAL_Y, NORMAL_Z, SHEAR_X, SHEAR_Y, SHEAR_Z, FORCE_ON_FIRST_X, FORCE_ON_FIRST_Y, FORCE_ON_FIRST_Z,
-    CROSS_X, CROSS_Y, CROSS_Z, ARM_FIRST, ARM_SECOND, WORK_EACH,
+    CROSS_X, CROSS_Y, CROSS_Z, ARM_FIRST, ARM_SECOND, WORK,
 ) = range(30)
 SHARED_ROWS = 30
 # Then a pair's own: what the gather loop loads besides (the branch vector, the radii, the law's constants) and
@@ -203,10 +203,10 @@ def rotated_shear_and_slip_velocity(block, e, hx, hy, hz, ox, oy, oz, nx, ny, nz
 
 
 @numba.njit(inline="always", cache=True)
-def store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, arm_first, arm_second, work_each):
+def store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, arm_first, arm_second, work):
     """Put an interaction's results into column ``e`` of the block's shared rows: the normal, the new shear force
     (the history), the force on the first body -(F_n n + F_s), n x F (the torque on either body is its arm
-    R - u_n/2 times this, Yade's sphericalBodies), the two arms and each body's half of the shear-kinematics work."""
+    R - u_n/2 times this, Yade's sphericalBodies), the two arms and the shear-kinematics work."""
     fx = -(normal_force * nx + fsx)
     fy = -(normal_force * ny + fsy)
     fz = -(normal_force * nz + fsz)
@@ -224,13 +224,13 @@ def store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, arm_fir
     block[cell(CROSS_Z, e)] = nx * fy - ny * fx
     block[cell(ARM_FIRST, e)] = arm_first
     block[cell(ARM_SECOND, e)] = arm_second
-    block[cell(WORK_EACH, e)] = work_each
+    block[cell(WORK, e)] = work
 
 
 @numba.njit(inline="always", cache=True)
 def scatter_interaction(block, e, a, b, out, slip_each, with_moment, mx, my, mz):
-    """Add the force, torques, slip and work of column ``e`` of a block to bodies a's and b's rows of the layer
-    ``out`` (a flat view, kernels/flat.py). ``with_moment`` (a constant): a foil link, which never slips, and whose
+    """Add the force, torques and slip of column ``e`` of a block to bodies a's and b's rows of the layer ``out``
+    (a flat view, kernels/flat.py); returns its shear-kinematics work, for the chunk's total. ``with_moment`` (a constant): a foil link, which never slips, and whose
     bending moment (mx, my, mz; zero without bending) is taken from a's torque and added to b's."""
     fx = block[cell(FORCE_ON_FIRST_X, e)]
     fy = block[cell(FORCE_ON_FIRST_Y, e)]
@@ -240,13 +240,13 @@ def scatter_interaction(block, e, a, b, out, slip_each, with_moment, mx, my, mz)
     cz = block[cell(CROSS_Z, e)]
     arm_a = block[cell(ARM_FIRST, e)]
     arm_b = block[cell(ARM_SECOND, e)]
-    work_each = block[cell(WORK_EACH, e)]
     if with_moment:
-        add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz, False, 0.0, work_each)
-        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, False, 0.0, work_each)
+        add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz, False, 0.0)
+        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, False, 0.0)
     else:
-        add_to_row(out, a, fx, fy, fz, arm_a * cx, arm_a * cy, arm_a * cz, True, slip_each, work_each)
-        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx, arm_b * cy, arm_b * cz, True, slip_each, work_each)
+        add_to_row(out, a, fx, fy, fz, arm_a * cx, arm_a * cy, arm_a * cz, True, slip_each)
+        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx, arm_b * cy, arm_b * cz, True, slip_each)
+    return block[cell(WORK, e)]
 
 
 @numba.njit(inline="always", cache=True)
@@ -333,13 +333,13 @@ def _pair_law(hertz_mindlin, friction, block, n, dt):
             block[cell(NORMAL_COEFF, e)], block[cell(SHEAR_COEFF, e)], block[cell(TAN_FRICTION, e)],
             rotated_x, rotated_y, rotated_z, tx, ty, tz, dt,
         )
-        work_each = 0.0
+        work = 0.0
         if friction:
-            work_each = 0.5 * shear_kinematics_work(
+            work = shear_kinematics_work(
                 alpha, un, dvx, dvy, dvz, sx, sy, sz, nx, ny, nz,
                 rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
             )
-        store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, ri - 0.5 * un, rj - 0.5 * un, work_each)
+        store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, ri - 0.5 * un, rj - 0.5 * un, work)
         block[cell(OVERLAP, e)] = un
         block[cell(OVERLAP_RATIO, e)] = un / min(ri, rj)
         block[cell(ENERGY, e)] = energy
@@ -347,10 +347,12 @@ def _pair_law(hertz_mindlin, friction, block, n, dt):
 
 
 @numba.njit(inline="always", cache=True)
-def _scatter(block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy, largest):
-    """Write the block's pairs' history and add their forces, torques, slip and work to both bodies' rows of the
-    layer ``out``, in pair order (``shear``, ``last_normal`` and ``out`` flat views, kernels/flat.py). Returns the
-    larger of ``largest`` and the block's largest overlap ratio."""
+def _scatter(
+    block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy, largest, work
+):
+    """Write the block's pairs' history and add their forces, torques and slip to both bodies' rows of the layer
+    ``out``, in pair order (``shear``, ``last_normal`` and ``out`` flat views, kernels/flat.py). Returns the larger
+    of ``largest`` and the block's largest overlap ratio, and ``work`` plus the block's shear-kinematics work."""
     for e in range(n):
         q = np.uint64(listed[e])
         i = np.uint64(owner[q])
@@ -361,22 +363,23 @@ def _scatter(block, n, listed, owner, other, penetration, shear, last_normal, el
             elastic[q] = block[cell(ENERGY, e)]
         store_rows(shear, q, block, SHEAR_X, e)
         store_rows(last_normal, q, block, NORMAL_X, e)
-        scatter_interaction(block, e, i, j, out, block[cell(SLIP_EACH, e)], False, 0.0, 0.0, 0.0)
-    return largest
+        work += scatter_interaction(block, e, i, j, out, block[cell(SLIP_EACH, e)], False, 0.0, 0.0, 0.0)
+    return largest, work
 
 
 @functools.lru_cache(maxsize=None)
 def make_pair_chunk(friction: bool, hertz_mindlin: bool):
-    """Return ``pair_chunk(bodies, pairs, near, out, lo, hi, dt, store_energy) -> largest overlap ratio`` for the
-    given effects (EffectSet fields), compiled on its own: the interaction pass (kernels/interactions.py) calls it for
+    """Return ``pair_chunk(bodies, pairs, near, out, lo, hi, dt, store_energy) -> (largest overlap ratio,
+    shear-kinematics work [J])`` for the given effects (EffectSet fields), compiled on its own: the interaction pass (kernels/interactions.py) calls it for
     each chunk.
 
     The pairs ``near[lo:hi]`` (one chunk's near pairs, :func:`make_near_pairs`: every pair of the chunk that can
-    touch in this step, in list order): each touching pair's force, torque, slip and shear-kinematics work is added
-    to both bodies' rows of the layer ``out``, a flat view (N * 8,) (kernels/flat.py; Newton's third law: one
+    touch in this step, in list order): each touching pair's force, torque and slip are added to both bodies' rows
+    of the layer ``out``, a flat view (N * 7,) (kernels/flat.py; Newton's third law: one
     evaluation per pair), its history (shear force, normal) and u_n written, and its stored energy when
     ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
-    Returns the chunk's largest overlap ratio u_n / min(r_i, r_j).
+    Returns the chunk's largest overlap ratio u_n / min(r_i, r_j) and its pairs' shear-kinematics work, summed in
+    pair order.
 
     The chunk runs in blocks of up to :data:`BLOCK_WIDTH` touching pairs: a scalar loop gathers their inputs (the
     indirect loads), the law runs on them as vectors, and a scalar loop scatters the results (the indirect adds),
@@ -407,6 +410,7 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
         penetration = pairs.penetration
         elastic = pairs.elastic_energy
         chunk_max = 0.0
+        chunk_work = 0.0
         block = np.empty(BLOCK_ROWS * BLOCK_WIDTH)
         listed = np.empty(BLOCK_WIDTH, dtype=np.int64)
         k = lo
@@ -416,10 +420,11 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
                 tan_friction, shear, last_normal, penetration, elastic, near, k, hi, block, listed,
             )
             _pair_law(HERTZ_MINDLIN, FRICTION, block, n, dt)
-            chunk_max = _scatter(
-                block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy, chunk_max
+            chunk_max, chunk_work = _scatter(
+                block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy, chunk_max,
+                chunk_work,
             )
-        return chunk_max
+        return chunk_max, chunk_work
 
     return compile_variant(pair_chunk, False, friction=friction, hertz_mindlin=hertz_mindlin)
 

@@ -42,8 +42,9 @@ def make_interaction_kernel(
     parallel: bool = True,
 ):
     """Return ``interaction_forces(bodies, pairs, near, near_end, sums, links, centres, walls, params, pressure,
-    drive_velocity, store_outputs) -> largest overlap ratio`` of the pairs and wall contacts, for the given effects
-    (each flag is the EffectSet field of that name; an absent effect is compiled out).
+    drive_velocity, store_outputs) -> (largest overlap ratio of the pairs and wall contacts, shear-kinematics work
+    of the step [J])``, for the given effects (each flag is the EffectSet field of that name; an absent effect is
+    compiled out). The work is summed per chunk (pairs, links, walls in their order) and then in chunk order.
 
     ``near``, ``near_end``: the pairs that can touch in this step, chunk by chunk (contacts.make_near_pairs).
     ``pressure`` is the step's underpressure [Pa], ``drive_velocity`` the driven plates' velocity [m/s];
@@ -74,15 +75,17 @@ def make_interaction_kernel(
         # each chunk's largest overlap ratio in its own slot: as a reduction variable of the prange, Numba's parfor
         # pass fails on the wall chunk's loop nest ("unexpected cycle in lookup()")
         chunk_max_overlap = np.zeros(n_chunks)
+        chunk_work = np.zeros(n_chunks)
         for chunk in numba.prange(n_chunks):
             out = sums[chunk].reshape(-1)  # the chunk's layer as a flat view (kernels/flat.py)
             largest = 0.0
+            work = 0.0
             if GRANULAR_CONTACT:
-                largest = pair_chunk(
+                largest, work = pair_chunk(
                     bodies, pairs, near, out, chunk_start[chunk], near_end[chunk], params.time_step, store_outputs
                 )
             if FOIL_LINKS:
-                link_chunk(
+                work += link_chunk(
                     bodies, links, params, out, chunk * n_links // n_chunks, (chunk + 1) * n_links // n_chunks,
                     store_outputs,
                 )
@@ -91,13 +94,18 @@ def make_interaction_kernel(
                     bodies, centres, chunk * n_centres // n_chunks, (chunk + 1) * n_centres // n_chunks, pressure
                 )
             if WALLS:
-                wall_largest = wall_chunk(
+                wall_largest, wall_work = wall_chunk(
                     bodies, walls, params, out, chunk * n_wall_particles // n_chunks,
                     (chunk + 1) * n_wall_particles // n_chunks, drive_velocity, store_outputs,
                 )
                 largest = max(largest, wall_largest)
+                work += wall_work
             chunk_max_overlap[chunk] = largest
-        return chunk_max_overlap.max()
+            chunk_work[chunk] = work
+        step_work = 0.0
+        for chunk in range(n_chunks):
+            step_work += chunk_work[chunk]
+        return chunk_max_overlap.max(), step_work
 
     interaction_forces = with_globals(interaction_forces, kernels)
     if not parallel:

@@ -103,13 +103,13 @@ def _link_law(bending, block, n, lo, rest, shear, moment, last_normal, dt, kn_te
         fsz = rotated_z - ks * tz * dt
         # the contact point sits half the geometric overlap inside each radius (outside for a stretched link)
         geometric_overlap = ra + rb - dist
-        work_each = 0.5 * shear_kinematics_work(
+        work = shear_kinematics_work(
             alpha, geometric_overlap, dvx, dvy, dvz, sx, sy, sz, nx, ny, nz,
             rotated_x, rotated_y, rotated_z, fsx, fsy, fsz, dt,
         )
         store_interaction(
             block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, ra - 0.5 * geometric_overlap,
-            rb - 0.5 * geometric_overlap, work_each,
+            rb - 0.5 * geometric_overlap, work,
         )
         shear[flat_index(q, 3, 0)] = fsx
         shear[flat_index(q, 3, 1)] = fsy
@@ -142,11 +142,13 @@ def _link_law(bending, block, n, lo, rest, shear, moment, last_normal, dt, kn_te
 
 @functools.lru_cache(maxsize=None)
 def make_link_chunk(foil_bending: bool):
-    """Return ``link_chunk(bodies, links, params, out, lo, hi, store_outputs)`` for the given effect (the EffectSet
-    field), compiled on its own: the interaction pass (kernels/interactions.py) calls it for each chunk.
+    """Return ``link_chunk(bodies, links, params, out, lo, hi, store_outputs) -> shear-kinematics work [J]`` for the
+    given effect (the EffectSet field), compiled on its own: the interaction pass (kernels/interactions.py) calls it
+    for each chunk.
 
-    Links ``lo:hi``: each link's force, torque and shear-kinematics work is added to both particles' rows of the
-    layer ``out`` (its flat view (N * 8,), kernels/flat.py), and the link's own history written; its outputs (force
+    Links ``lo:hi``: each link's force and torque are added to both particles' rows of the layer ``out`` (its flat
+    view (N * 7,), kernels/flat.py), its shear-kinematics work to the chunk's total (summed in link order, returned),
+    and the link's own history written; its outputs (force
     on the first particle, stored energy) when ``store_outputs`` (read only between calls: the time loop asks for
     them on a call's last step). The chunk runs in blocks of ``contacts.BLOCK_WIDTH`` links: gathered, computed
     as vectors, scattered (the pair chunks' scheme).
@@ -173,6 +175,7 @@ def make_link_chunk(foil_bending: bool):
         half_compliance = 0.5 / ks if ks > 0.0 else 0.0  # a scene without foil links has k_s = 0
         kr = params.link_bending_stiffness
         block = np.empty(BLOCK_ROWS * BLOCK_WIDTH)
+        chunk_work = 0.0
         for start in range(lo, hi, BLOCK_WIDTH):
             n = min(BLOCK_WIDTH, hi - start)
             _gather_links(FOIL_BENDING, position, velocity, spin, radius, first, second, start, n, block)
@@ -190,7 +193,7 @@ def make_link_chunk(foil_bending: bool):
                     mx = block[cell(MOMENT_X, e)]
                     my = block[cell(MOMENT_Y, e)]
                     mz = block[cell(MOMENT_Z, e)]
-                scatter_interaction(block, e, a, b, out, 0.0, True, mx, my, mz)
+                chunk_work += scatter_interaction(block, e, a, b, out, 0.0, True, mx, my, mz)
                 if store_outputs:
                     store_rows(force_out, q, block, FORCE_ON_FIRST_X, e)
                     kn = block[cell(STIFFNESS, e)]
@@ -202,5 +205,6 @@ def make_link_chunk(foil_bending: bool):
                     if FOIL_BENDING:
                         energy += 0.5 * (mx * mx + my * my + mz * mz) / kr
                     elastic[q] = energy
+        return chunk_work
 
     return compile_variant(link_chunk, False, foil_bending=foil_bending)

@@ -6,8 +6,9 @@ kernel reports the particles' largest shift, the time loop the walls'): a gap th
 so a particle left out cannot reach its wall. The list holds only the particles with a candidate, and each
 candidate carries the contact law's constants (k_n, k_s, tan φ), computed at the build, not every step.
 
-The wall pass adds each contact's force, torque, slip dissipation and shear-kinematics work to the particle's row of
-the interaction sums (kernels/contacts.py), like a pair; the body kernel then integrates.
+The wall pass adds each contact's force, torque and slip dissipation to the particle's row of the interaction sums
+(kernels/contacts.py) and its shear-kinematics work to the chunk's total, like a pair; the body kernel then
+integrates.
 """
 
 from __future__ import annotations
@@ -109,13 +110,13 @@ def _clear_contact(force, shear, elastic, a, w):
 def make_wall_chunk(
     plane_walls: bool, cylinder_wall: bool, fill_tube: bool, friction: bool, hertz_mindlin: bool, drive: bool
 ):
-    """Return ``wall_chunk(bodies, walls, params, out, lo, hi, drive_velocity, store_outputs) -> largest overlap
-    ratio`` for the given effects (EffectSet fields), compiled on its own: the interaction pass
-    (kernels/interactions.py) calls it for each chunk.
+    """Return ``wall_chunk(bodies, walls, params, out, lo, hi, drive_velocity, store_outputs) -> (largest overlap
+    ratio, shear-kinematics work [J])`` for the given effects (EffectSet fields), compiled on its own: the interaction
+    pass (kernels/interactions.py) calls it for each chunk.
 
-    The wall contacts of the particle-wall list's particles ``lo:hi``: each touching contact's force, torque, slip
-    and shear-kinematics work is added to its particle's row of the layer ``out`` (its flat view (N * 8,),
-    kernels/flat.py), in candidate order (a particle is in one chunk, so no writes race). Each contact keeps its
+    The wall contacts of the particle-wall list's particles ``lo:hi``: each touching contact's force, torque and slip
+    are added to its particle's row of the layer ``out`` (its flat view (N * 7,), kernels/flat.py), in candidate
+    order (a particle is in one chunk, so no writes race), and its shear-kinematics work to the chunk's total. Each contact keeps its
     shear history and u_n; its force and stored energy (read only between calls) are written when
     ``store_outputs``. A contact that opens, or whose wall is
     switched off (a plane not active, the membrane for a particle that has not passed it: foil spheres never do),
@@ -155,6 +156,7 @@ def make_wall_chunk(
         dt = params.time_step
         n_planes = wall_point.shape[0]
         chunk_max = 0.0
+        chunk_work = 0.0
         for m in range(lo, hi):
             a = wall_particle[m]
             ra = radius[a]
@@ -254,13 +256,14 @@ def make_wall_chunk(
                 add_to_row(
                     out, a, wfx, wfy, wfz,
                     arm * (ny * wfz - nz * wfy), arm * (nz * wfx - nx * wfz), arm * (nx * wfy - ny * wfx),
-                    True, slip, work,
+                    True, slip,
                 )
+                chunk_work += work
                 if DRIVE and w < n_planes and wall_motion[w] == DRIVEN:
                     plate_fz += wfz
             if DRIVE and plate_fz != 0.0:
                 drive_work[a] += plate_fz * drive_velocity * dt
-        return chunk_max
+        return chunk_max, chunk_work
 
     return compile_variant(
         wall_chunk,
