@@ -117,7 +117,8 @@ def column_simulation(settled: Simulation, threads: int, **effect_changes: bool)
     scene = dataclasses.replace(settled.scene, positions=settled.bodies.position.copy())
     scene = dataclasses.replace(scene, effects=dataclasses.replace(scene.effects, **effect_changes))
     sim = _simulation(scene, threads, parallel=threads > 1)
-    sim.pairs = settled.pairs
+    # the history, not the settling's slip: that is in the settled simulation's ledger, not this one's
+    sim.pairs = settled.pairs._replace(friction_dissipation=np.zeros_like(settled.pairs.friction_dissipation))
     return sim
 
 

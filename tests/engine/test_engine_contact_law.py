@@ -149,7 +149,7 @@ def test_loading_sliding_and_reversal_by_hand(scenes, naive, hertz_mindlin):
     assert shear == -limit
     elastic = (0.4 * kno * penetration**2.5 if hertz_mindlin else 0.5 * kn * penetration**2) + 0.5 * limit**2 / shear_stiffness
     assert driver.sim.pairs.elastic_energy[0] == pytest.approx(elastic, rel=RELATIVE)
-    assert driver.sim.bodies.friction_dissipation.sum() == pytest.approx(dissipated, rel=RELATIVE)
+    assert driver.sim.friction_dissipation_per_body().sum() == pytest.approx(dissipated, rel=RELATIVE)
 
 
 def test_general_path_matches_naive_twin(scenes, naive):

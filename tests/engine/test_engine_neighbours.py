@@ -89,8 +89,13 @@ def test_history_survives_rebuilds(scenes, skin):
     print(f"skin {skin} R: {often.neighbour_builds} builds, up to {sheared} sheared contacts carried")
     assert once.neighbour_builds == 1 and often.neighbour_builds > 50
     assert sheared > 500
-    for name in ("position", "velocity", "angular_velocity", "force", "torque", "friction_dissipation"):
+    for name in ("position", "velocity", "angular_velocity", "force", "torque"):
         assert np.array_equal(getattr(once.bodies, name), getattr(often.bodies, name)), name
+    # a pair's slip is booked to its bodies at every rebuild (contacts.add_pair_friction), so the two runs sum the same
+    # slips in other groupings: equal but for the rounding of 2000 steps' sums
+    friction_once, friction_often = once.friction_dissipation_per_body(), often.friction_dissipation_per_body()
+    assert friction_once.sum() > 0.0
+    np.testing.assert_allclose(friction_often, friction_once, rtol=0.0, atol=1e-10 * friction_once.max())
 
 
 def run_box(scenes, *, threads, parallel, seed=0, steps=2000):

@@ -47,6 +47,7 @@ def test_pair_kernel_blocks_match_naive_twin(scenes, naive, threads):
     shear = pairs.shear_force.copy()
     last_normal = pairs.normal.copy()
     friction_before = sim.ledger().friction_dissipation
+    per_body_before = sim.friction_dissipation_per_body()
     materials = scene.materials
     young = materials.young_modulus[scene.material]
     ratio = materials.poisson_ratio[scene.material]
@@ -55,6 +56,7 @@ def test_pair_kernel_blocks_match_naive_twin(scenes, naive, threads):
     force = np.zeros_like(position)
     torque = np.zeros_like(position)
     expected_shear = {}
+    dissipated_per_body = np.zeros(position.shape[0])
     dissipated = 0.0
     energy = 0.0
     for p, (i, j) in enumerate(zip(pairs.owner, pairs.other)):
@@ -68,6 +70,7 @@ def test_pair_kernel_blocks_match_naive_twin(scenes, naive, threads):
         torque[j] += contact.torque_on_second
         expected_shear[(int(i), int(j))] = contact.shear
         dissipated += contact.dissipation
+        dissipated_per_body[[i, j]] += 0.5 * contact.dissipation  # Yade books half of a contact's slip to each body
         energy += contact.elastic_energy
     sim.advance(1)
 
@@ -88,4 +91,6 @@ def test_pair_kernel_blocks_match_naive_twin(scenes, naive, threads):
         assert np.abs(engine_shear[key] - value).max() < RELATIVE * shear_scale, f"shear history of pair {key}"
     assert dissipated > 0.0  # contacts slid: the cap acted in this step
     assert sim.ledger().friction_dissipation - friction_before == pytest.approx(dissipated, rel=1e-9)
+    per_body = sim.friction_dissipation_per_body() - per_body_before
+    assert np.abs(per_body - dissipated_per_body).max() < 1e-9 * dissipated
     assert float(now.elastic_energy.sum()) == pytest.approx(energy, rel=1e-9)

@@ -237,7 +237,7 @@ class NumbaPort:
             "velocities": b.velocity.copy(),
             "radii": b.radius.copy(),
             "kind": b.kind.copy(),
-            "friction_dissipation": b.friction_dissipation.copy(),
+            "friction_dissipation": sim.friction_dissipation_per_body(),
             "contact_count": contacts,
         }
 

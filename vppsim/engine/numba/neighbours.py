@@ -211,6 +211,7 @@ def empty_pairs(n_particles: int) -> Pairs:
         normal=zero3.copy(),
         penetration=np.zeros(0),
         elastic_energy=np.zeros(0),
+        friction_dissipation=np.zeros(0),
         chunk_start=np.zeros(2, dtype=np.int64),
     )
 
@@ -233,6 +234,7 @@ def history_pairs(n_particles: int, owner, other, shear_force, normal, penetrati
         normal=np.array(normal, dtype=float).reshape(n_pairs, 3),
         penetration=np.array(penetration, dtype=float),
         elastic_energy=np.zeros(n_pairs),
+        friction_dissipation=np.zeros(n_pairs),
         chunk_start=np.array([0, n_pairs], dtype=np.int64),
     )
 
@@ -254,7 +256,7 @@ def row_capacity(previous: Pairs | None) -> int:
 def build_pairs(bodies, materials, partners, skin: float, hertz: bool, previous: Pairs | None = None) -> Pairs:
     """Build the Verlet half list for the bodies' current positions (``bodies``: state.Bodies), with the contact
     law's per-pair constants (``hertz``: Hertz-Mindlin coefficients, else linear stiffnesses), carrying shear
-    history from ``previous``."""
+    history from ``previous`` (whose slip the caller has booked to the bodies: contacts.add_pair_friction)."""
     radius = bodies.radius
     row_start, other, owner = _build(bodies.position, radius, bodies.motion, partners, skin, row_capacity(previous))
     normal_coefficient, shear_coefficient, tan_friction = pair_coefficients(
@@ -289,5 +291,6 @@ def build_pairs(bodies, materials, partners, skin: float, hertz: bool, previous:
         normal=normal,
         penetration=penetration,
         elastic_energy=np.zeros(n_pairs),
+        friction_dissipation=np.zeros(n_pairs),
         chunk_start=np.array([0, n_pairs], dtype=np.int64),
     )

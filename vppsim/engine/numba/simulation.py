@@ -18,7 +18,7 @@ import numpy as np
 
 from vppsim.engine.driver import LEDGER_NAMES, Loads, ramp_pressure
 from vppsim.engine.numba import state as engine_state
-from vppsim.engine.numba.kernels.contacts import SUM_SLOTS, balanced_chunks
+from vppsim.engine.numba.kernels.contacts import SUM_SLOTS, add_pair_friction, balanced_chunks
 from vppsim.engine.numba.kernels.walls import wall_candidates
 from vppsim.engine.numba.neighbours import build_pairs, empty_pairs
 from vppsim.engine.numba.step import FINISHED, OVERLAP_GUARD, REBUILD_NEIGHBOURS, build_advance
@@ -182,8 +182,23 @@ class Simulation:
         self.params = engine_state.Params(**scalars["params"])
 
     # -- time loop -----------------------------------------------------------------------------------
+    def _book_pair_friction(self) -> None:
+        """Book the pairs' slip since the list was built to their bodies' ``friction_dissipation``."""
+        pairs = self.pairs
+        add_pair_friction(pairs.owner, pairs.other, pairs.friction_dissipation, self.bodies.friction_dissipation)
+        pairs.friction_dissipation[:] = 0.0
+
+    def friction_dissipation_per_body(self) -> np.ndarray:
+        """Energy dissipated by friction at each particle since the start (N,) J: its wall contacts' slip and half
+        of each of its pairs' (the pairs' since the last list build included)."""
+        per_body = self.bodies.friction_dissipation.copy()
+        pairs = self.pairs
+        add_pair_friction(pairs.owner, pairs.other, pairs.friction_dissipation, per_body)
+        return per_body
+
     def _rebuild(self) -> None:
         b = self.bodies
+        self._book_pair_friction()  # the new list starts with none
         if self.effects.granular_contact:
             self.pairs = build_pairs(
                 b, self.materials, self.links.partners, self.params.skin, self.effects.hertz_mindlin, self.pairs
@@ -243,16 +258,16 @@ class Simulation:
             c = self.controls
             controls = engine_state.Controls(self.time, **vars(c))
             first_step = self._initial_elastic_pending
-            steps, status, max_overlap, kinematics_work = advance(
+            steps, status, max_overlap, self.shear_kinematics_work = advance(
                 self.bodies, self._chunked_pairs(), self._interaction_sums(), self.links, self.centres, self.walls,
                 self.params, controls, 1 if first_step else n_steps - done, self.max_overlap_ratio,
+                self.shear_kinematics_work,
             )
             if first_step:
                 # the energy of the overlaps the scene starts with belongs to the initial stored energy
                 self._energy_offset -= self.elastic_energy()
                 self._initial_elastic_pending = False
             done += steps
-            self.shear_kinematics_work += kinematics_work
             self.steps += steps
             self.particle_steps += steps * self.bodies.radius.shape[0]
             self.time += steps * self.params.time_step
@@ -335,7 +350,8 @@ class Simulation:
         gravity = float(b.gravity_work.sum()) + gone["gravity_work"]
         pressure = float(b.pressure_work.sum()) + gone["pressure_work"]
         drive = float(b.drive_work.sum()) + gone["drive_work"]
-        friction = float(b.friction_dissipation.sum()) + gone["friction_dissipation"]
+        booked = float(b.friction_dissipation.sum())
+        friction = booked + float(self.pairs.friction_dissipation.sum()) + gone["friction_dissipation"]
         damping = float(b.damping_dissipation.sum()) + gone["damping_dissipation"]
         kinematics = self.shear_kinematics_work
         kinetic = self.kinetic_energy()
@@ -361,6 +377,7 @@ class Simulation:
         if self.scene.lattice is not None and remove[: self.scene.n_foil].any():
             raise ValueError("only granules can be removed; the foil lattice indices must stay valid")
         with self._booking_the_stored_energy_change():
+            self._book_pair_friction()
             keep = ~remove
             b = self.bodies
             for name in ACCUMULATED_NAMES:

@@ -65,6 +65,7 @@ class Pairs(NamedTuple):
     normal: np.ndarray  # (P, 3) contact normal of the last step (history, for the frame rotation)
     penetration: np.ndarray  # (P,) m, u_n while touching; -1 when not (the gap itself is not computed)
     elastic_energy: np.ndarray  # (P,) J
+    friction_dissipation: np.ndarray  # (P,) J slipped since the list was built (booked to the bodies at the next)
     chunk_start: np.ndarray  # (chunks+1,) int64: the pair kernel's chunk k is pairs chunk_start[k]:chunk_start[k+1]
 
 

@@ -1,7 +1,8 @@
 """The compiled time loop, specialised per EffectSet (an absent effect is compiled out, so it costs nothing).
 
 ``build_advance(effects)`` returns ``advance(bodies, pairs, sums, links, centres, walls, params, controls,
-max_steps, max_overlap_ratio) -> (steps_done, status, max_overlap, shear-kinematics work of the steps [J])``;
+max_steps, max_overlap_ratio, kinematics_work) -> (steps_done, status, max_overlap, kinematics_work)``, the last the
+cumulative shear-kinematics work [J] with the steps' added (step by step, so the same whatever the calls);
 ``sums`` (chunks, N, 7) are the interaction pass's per-chunk sums (zero between calls). It runs many steps per
 call and returns early when the neighbour list must be rebuilt or the overlap guard trips. Flags are closure
 constants (Numba prunes their dead branches); all values are arguments, so a sweep compiles once.
@@ -64,7 +65,9 @@ def build_advance(effects: EffectSet, parallel: bool = True):
 
     # interaction_forces, near_pairs, pass_membrane, advance_bodies, ramp_pressure and drive_position below are the
     # ``kernels``, given to the loop as its globals (compile.with_globals)
-    def advance(bodies, pairs, sums, links, centres, walls, params, controls, max_steps, max_overlap_ratio):
+    def advance(
+        bodies, pairs, sums, links, centres, walls, params, controls, max_steps, max_overlap_ratio, kinematics_work
+    ):
         dt = params.time_step
         half_skin = 0.5 * params.skin
         half_skin_sq = half_skin * half_skin
@@ -77,7 +80,6 @@ def build_advance(effects: EffectSet, parallel: bool = True):
         near_end = np.empty(sums.shape[0], dtype=np.int64)
         drift = 0.0
         steps_since_gathering = 0
-        kinematics_work = 0.0  # summed step by step, each step's in chunk order (kernels/interactions.py)
         if GRANULAR_CONTACT:
             near_pairs(bodies, pairs, near, near_end, near_margin)
         for step in range(max_steps):
@@ -103,7 +105,7 @@ def build_advance(effects: EffectSet, parallel: bool = True):
             max_overlap, step_work = interaction_forces(
                 bodies, pairs, near, near_end, sums, links, centres, walls, params, p, drive_velocity, last_step
             )
-            kinematics_work += step_work
+            kinematics_work += step_work  # each step's in chunk order (kernels/interactions.py)
             shift_sq, speed_sq = advance_bodies(
                 bodies, sums, centres, params, controls.gravity_z, drive_velocity, last_step
             )

@@ -17,7 +17,6 @@ from vppsim.engine.numba.kernels.contacts import (
     FORCE_X,
     FORCE_Y,
     FORCE_Z,
-    SLIP,
     SUM_SLOTS,
     TORQUE_X,
     TORQUE_Y,
@@ -86,7 +85,6 @@ def make_body_kernel(
         motion = bodies.motion
         centre_index = bodies.centre_index
         reference = bodies.reference_position.reshape(-1)
-        friction_dissipation = bodies.friction_dissipation
         damping_dissipation = bodies.damping_dissipation
         drive_work = bodies.drive_work
         pressure_work = bodies.pressure_work
@@ -110,7 +108,6 @@ def make_body_kernel(
                 # the pair, link and wall kernels' layers, in chunk order, each cleared for the next step; indexed
                 # element by element: a row view and its slice assignment cost as much again (measured: 120 against
                 # 59 us a step for 10 949 bodies, one layer)
-                slip = 0.0
                 for chunk in range(n_chunks):
                     row = np.uint64(chunk * n_bodies) + a  # body a's row of layer ``chunk``
                     fx += layers[flat_index(row, SUM_SLOTS, FORCE_X)]
@@ -119,13 +116,8 @@ def make_body_kernel(
                     tx += layers[flat_index(row, SUM_SLOTS, TORQUE_X)]
                     ty += layers[flat_index(row, SUM_SLOTS, TORQUE_Y)]
                     tz += layers[flat_index(row, SUM_SLOTS, TORQUE_Z)]
-                    slip += layers[flat_index(row, SUM_SLOTS, SLIP)]
                     for slot in range(SUM_SLOTS):
                         layers[flat_index(row, SUM_SLOTS, slot)] = 0.0
-                # the per-body ledgers are written only where they change (a ledger never holds -0.0, so adding a
-                # zero would leave it as it is): most bodies do not slip, most are not pressure centres
-                if slip != 0.0:
-                    friction_dissipation[a] += slip
             pfx = 0.0
             pfy = 0.0
             pfz = 0.0

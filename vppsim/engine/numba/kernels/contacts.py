@@ -80,25 +80,23 @@ def balanced_chunks(penetration, n_chunks):
     return bounds
 
 
-#: Slots of a body's row in the interaction sums (Simulation.interaction_sums): force, torque and friction
-#: dissipation of the step's contacts, each body's share. The shear-kinematics work, which the ledger needs only in
-#: total, is summed per chunk instead (each chunk function returns its own).
-FORCE_X, FORCE_Y, FORCE_Z, TORQUE_X, TORQUE_Y, TORQUE_Z, SLIP = range(7)
-SUM_SLOTS = 7
+#: Slots of a body's row in the interaction sums (Simulation.interaction_sums): force and torque of the step's
+#: contacts and links. What they dissipate and put in goes elsewhere: a pair's slip into its own ledger
+#: (``Pairs.friction_dissipation``, added to its bodies' by :func:`add_pair_friction`), a wall contact's straight
+#: to its particle, and the shear-kinematics work, which the ledger needs only in total, into each chunk's sum.
+FORCE_X, FORCE_Y, FORCE_Z, TORQUE_X, TORQUE_Y, TORQUE_Z = range(6)
+SUM_SLOTS = 6
 
 
 @numba.njit(inline="always", cache=True)
-def add_to_row(out, a, fx, fy, fz, tx, ty, tz, slips, slip):
-    """Add a force, a torque and a slip dissipation (where ``slips``, a constant: a foil link never slips) to body
-    a's row of a layer of the interaction sums, ``out`` its flat view (N * 7,)."""
+def add_to_row(out, a, fx, fy, fz, tx, ty, tz):
+    """Add a force and a torque to body a's row of a layer of the interaction sums, ``out`` its flat view (N * 6,)."""
     out[flat_index(a, SUM_SLOTS, FORCE_X)] += fx
     out[flat_index(a, SUM_SLOTS, FORCE_Y)] += fy
     out[flat_index(a, SUM_SLOTS, FORCE_Z)] += fz
     out[flat_index(a, SUM_SLOTS, TORQUE_X)] += tx
     out[flat_index(a, SUM_SLOTS, TORQUE_Y)] += ty
     out[flat_index(a, SUM_SLOTS, TORQUE_Z)] += tz
-    if slips:
-        out[flat_index(a, SUM_SLOTS, SLIP)] += slip
 
 
 #: Interactions (touching pairs, or links) per block of the pair and link kernels: a block is a flat array of rows of
@@ -132,7 +130,7 @@ SHARED_ROWS = 30
 # what the law gives its scatter besides.
 (
     BRANCH_X, BRANCH_Y, BRANCH_Z, DISTANCE_SQ, RADIUS_I, RADIUS_J, NORMAL_COEFF, SHEAR_COEFF, TAN_FRICTION,
-    OVERLAP, OVERLAP_RATIO, ENERGY, SLIP_EACH,
+    OVERLAP, OVERLAP_RATIO, ENERGY, SLIP,
 ) = range(SHARED_ROWS, SHARED_ROWS + 13)
 BLOCK_ROWS = SHARED_ROWS + 13
 
@@ -228,10 +226,10 @@ def store_interaction(block, e, nx, ny, nz, fsx, fsy, fsz, normal_force, arm_fir
 
 
 @numba.njit(inline="always", cache=True)
-def scatter_interaction(block, e, a, b, out, slip_each, with_moment, mx, my, mz):
-    """Add the force, torques and slip of column ``e`` of a block to bodies a's and b's rows of the layer ``out``
-    (a flat view, kernels/flat.py); returns its shear-kinematics work, for the chunk's total. ``with_moment`` (a constant): a foil link, which never slips, and whose
-    bending moment (mx, my, mz; zero without bending) is taken from a's torque and added to b's."""
+def scatter_interaction(block, e, a, b, out, with_moment, mx, my, mz):
+    """Add the force and torques of column ``e`` of a block to bodies a's and b's rows of the layer ``out`` (a flat
+    view, kernels/flat.py); returns its shear-kinematics work, for the chunk's total. ``with_moment`` (a constant): a
+    foil link, whose bending moment (mx, my, mz) is taken from a's torque and added to b's."""
     fx = block[cell(FORCE_ON_FIRST_X, e)]
     fy = block[cell(FORCE_ON_FIRST_Y, e)]
     fz = block[cell(FORCE_ON_FIRST_Z, e)]
@@ -241,11 +239,11 @@ def scatter_interaction(block, e, a, b, out, slip_each, with_moment, mx, my, mz)
     arm_a = block[cell(ARM_FIRST, e)]
     arm_b = block[cell(ARM_SECOND, e)]
     if with_moment:
-        add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz, False, 0.0)
-        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz, False, 0.0)
+        add_to_row(out, a, fx, fy, fz, arm_a * cx - mx, arm_a * cy - my, arm_a * cz - mz)
+        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx + mx, arm_b * cy + my, arm_b * cz + mz)
     else:
-        add_to_row(out, a, fx, fy, fz, arm_a * cx, arm_a * cy, arm_a * cz, True, slip_each)
-        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx, arm_b * cy, arm_b * cz, True, slip_each)
+        add_to_row(out, a, fx, fy, fz, arm_a * cx, arm_a * cy, arm_a * cz)
+        add_to_row(out, b, -fx, -fy, -fz, arm_b * cx, arm_b * cy, arm_b * cz)
     return block[cell(WORK, e)]
 
 
@@ -343,16 +341,18 @@ def _pair_law(hertz_mindlin, friction, block, n, dt):
         block[cell(OVERLAP, e)] = un
         block[cell(OVERLAP_RATIO, e)] = un / min(ri, rj)
         block[cell(ENERGY, e)] = energy
-        block[cell(SLIP_EACH, e)] = 0.5 * slip
+        block[cell(SLIP, e)] = slip
 
 
 @numba.njit(inline="always", cache=True)
 def _scatter(
-    block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy, largest, work
+    block, n, listed, owner, other, penetration, shear, last_normal, elastic, friction, out, store_energy, largest,
+    work,
 ):
-    """Write the block's pairs' history and add their forces, torques and slip to both bodies' rows of the layer
-    ``out``, in pair order (``shear``, ``last_normal`` and ``out`` flat views, kernels/flat.py). Returns the larger
-    of ``largest`` and the block's largest overlap ratio, and ``work`` plus the block's shear-kinematics work."""
+    """Write the block's pairs' history, add their slip to their own ledger ``friction`` and their forces and
+    torques to both bodies' rows of the layer ``out``, in pair order (``shear``, ``last_normal`` and ``out`` flat
+    views, kernels/flat.py). Returns the larger of ``largest`` and the block's largest overlap ratio, and ``work``
+    plus the block's shear-kinematics work."""
     for e in range(n):
         q = np.uint64(listed[e])
         i = np.uint64(owner[q])
@@ -363,7 +363,8 @@ def _scatter(
             elastic[q] = block[cell(ENERGY, e)]
         store_rows(shear, q, block, SHEAR_X, e)
         store_rows(last_normal, q, block, NORMAL_X, e)
-        work += scatter_interaction(block, e, i, j, out, block[cell(SLIP_EACH, e)], False, 0.0, 0.0, 0.0)
+        friction[q] += block[cell(SLIP, e)]
+        work += scatter_interaction(block, e, i, j, out, False, 0.0, 0.0, 0.0)
     return largest, work
 
 
@@ -374,9 +375,10 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
     each chunk.
 
     The pairs ``near[lo:hi]`` (one chunk's near pairs, :func:`make_near_pairs`: every pair of the chunk that can
-    touch in this step, in list order): each touching pair's force, torque and slip are added to both bodies' rows
-    of the layer ``out``, a flat view (N * 7,) (kernels/flat.py; Newton's third law: one
-    evaluation per pair), its history (shear force, normal) and u_n written, and its stored energy when
+    touch in this step, in list order): each touching pair's force and torque are added to both bodies' rows of the
+    layer ``out``, a flat view (N * 6,) (kernels/flat.py; Newton's third law: one evaluation per pair), its slip to
+    its own ledger ``pairs.friction_dissipation``, its history (shear force, normal) and u_n written, and its stored
+    energy when
     ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
     Returns the chunk's largest overlap ratio u_n / min(r_i, r_j) and its pairs' shear-kinematics work, summed in
     pair order.
@@ -409,6 +411,7 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
         last_normal = pairs.normal.reshape(-1)
         penetration = pairs.penetration
         elastic = pairs.elastic_energy
+        friction = pairs.friction_dissipation
         chunk_max = 0.0
         chunk_work = 0.0
         block = np.empty(BLOCK_ROWS * BLOCK_WIDTH)
@@ -421,12 +424,25 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
             )
             _pair_law(HERTZ_MINDLIN, FRICTION, block, n, dt)
             chunk_max, chunk_work = _scatter(
-                block, n, listed, owner, other, penetration, shear, last_normal, elastic, out, store_energy, chunk_max,
-                chunk_work,
+                block, n, listed, owner, other, penetration, shear, last_normal, elastic, friction, out, store_energy,
+                chunk_max, chunk_work,
             )
         return chunk_max, chunk_work
 
     return compile_variant(pair_chunk, False, friction=friction, hertz_mindlin=hertz_mindlin)
+
+
+@numba.njit(cache=True)
+def add_pair_friction(owner, other, pair_friction, body_friction):
+    """Add each pair's slip dissipation (``pair_friction`` (P,) J) to its two bodies' (``body_friction`` (N,) J),
+    half each, in pair order. The simulation books the pairs' slip to the bodies so before each rebuild of the list
+    (whatever the calls, then, the same sums in the same order) and adds it to a copy where a per-body figure is read."""
+    for p in range(pair_friction.shape[0]):
+        dissipated = pair_friction[p]
+        if dissipated != 0.0:
+            half = 0.5 * dissipated
+            body_friction[owner[p]] += half
+            body_friction[other[p]] += half
 
 
 #: Smallest margin of the near pairs, as a fraction of the Verlet skin (see :func:`make_near_pairs`): the margin of a

@@ -147,7 +147,7 @@ def make_link_chunk(foil_bending: bool):
     for each chunk.
 
     Links ``lo:hi``: each link's force and torque are added to both particles' rows of the layer ``out`` (its flat
-    view (N * 7,), kernels/flat.py), its shear-kinematics work to the chunk's total (summed in link order, returned),
+    view (N * 6,), kernels/flat.py), its shear-kinematics work to the chunk's total (summed in link order, returned),
     and the link's own history written; its outputs (force
     on the first particle, stored energy) when ``store_outputs`` (read only between calls: the time loop asks for
     them on a call's last step). The chunk runs in blocks of ``contacts.BLOCK_WIDTH`` links: gathered, computed
@@ -193,7 +193,7 @@ def make_link_chunk(foil_bending: bool):
                     mx = block[cell(MOMENT_X, e)]
                     my = block[cell(MOMENT_Y, e)]
                     mz = block[cell(MOMENT_Z, e)]
-                chunk_work += scatter_interaction(block, e, a, b, out, 0.0, True, mx, my, mz)
+                chunk_work += scatter_interaction(block, e, a, b, out, True, mx, my, mz)
                 if store_outputs:
                     store_rows(force_out, q, block, FORCE_ON_FIRST_X, e)
                     kn = block[cell(STIFFNESS, e)]

@@ -6,9 +6,9 @@ kernel reports the particles' largest shift, the time loop the walls'): a gap th
 so a particle left out cannot reach its wall. The list holds only the particles with a candidate, and each
 candidate carries the contact law's constants (k_n, k_s, tan φ), computed at the build, not every step.
 
-The wall pass adds each contact's force, torque and slip dissipation to the particle's row of the interaction sums
-(kernels/contacts.py) and its shear-kinematics work to the chunk's total, like a pair; the body kernel then
-integrates.
+The wall pass adds each contact's force and torque to the particle's row of the interaction sums
+(kernels/contacts.py), like a pair, its slip dissipation straight to the particle's ledger (a particle is in one
+chunk) and its shear-kinematics work to the chunk's total; the body kernel then integrates.
 """
 
 from __future__ import annotations
@@ -114,9 +114,10 @@ def make_wall_chunk(
     ratio, shear-kinematics work [J])`` for the given effects (EffectSet fields), compiled on its own: the interaction
     pass (kernels/interactions.py) calls it for each chunk.
 
-    The wall contacts of the particle-wall list's particles ``lo:hi``: each touching contact's force, torque and slip
-    are added to its particle's row of the layer ``out`` (its flat view (N * 7,), kernels/flat.py), in candidate
-    order (a particle is in one chunk, so no writes race), and its shear-kinematics work to the chunk's total. Each contact keeps its
+    The wall contacts of the particle-wall list's particles ``lo:hi``: each touching contact's force and torque are
+    added to its particle's row of the layer ``out`` (its flat view (N * 6,), kernels/flat.py) and its slip to the
+    particle's ``friction_dissipation``, in candidate order (a particle is in one chunk, so no writes race), and its
+    shear-kinematics work to the chunk's total. Each contact keeps its
     shear history and u_n; its force and stored energy (read only between calls) are written when
     ``store_outputs``. A contact that opens, or whose wall is
     switched off (a plane not active, the membrane for a particle that has not passed it: foil spheres never do),
@@ -136,6 +137,7 @@ def make_wall_chunk(
         radius = bodies.radius
         entered = bodies.entered
         drive_work = bodies.drive_work
+        friction_dissipation = bodies.friction_dissipation
         wall_point = walls.point
         wall_normal = walls.normal
         wall_motion = walls.motion
@@ -256,8 +258,9 @@ def make_wall_chunk(
                 add_to_row(
                     out, a, wfx, wfy, wfz,
                     arm * (ny * wfz - nz * wfy), arm * (nz * wfx - nx * wfz), arm * (nx * wfy - ny * wfx),
-                    True, slip,
                 )
+                if slip != 0.0:  # a ledger never holds -0.0, so adding a zero would leave it as it is
+                    friction_dissipation[a] += slip
                 chunk_work += work
                 if DRIVE and w < n_planes and wall_motion[w] == DRIVEN:
                     plate_fz += wfz
