@@ -224,7 +224,7 @@ class Simulation:
         return self.threads if self.parallel else 1
 
     def _interaction_sums(self) -> np.ndarray:
-        """The pair, link and wall kernels' per-chunk sums, (chunks, N, 7).
+        """The pair, link and wall kernels' per-chunk sums, (chunks, N, 6).
         They are zero between steps (the body kernel clears what it adds), so a new shape starts from zeros."""
         shape = (self._chunk_count(), self.bodies.radius.shape[0], SUM_SLOTS)
         if self.interaction_sums.shape != shape:

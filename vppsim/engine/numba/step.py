@@ -3,7 +3,7 @@
 ``build_advance(effects)`` returns ``advance(bodies, pairs, sums, links, centres, walls, params, controls,
 max_steps, max_overlap_ratio, kinematics_work) -> (steps_done, status, max_overlap, kinematics_work)``, the last the
 cumulative shear-kinematics work [J] with the steps' added (step by step, so the same whatever the calls);
-``sums`` (chunks, N, 7) are the interaction pass's per-chunk sums (zero between calls). It runs many steps per
+``sums`` (chunks, N, 6) are the interaction pass's per-chunk sums (zero between calls). It runs many steps per
 call and returns early when the neighbour list must be rebuilt or the overlap guard trips. Flags are closure
 constants (Numba prunes their dead branches); all values are arguments, so a sweep compiles once.
 """

@@ -59,7 +59,7 @@ def make_body_kernel(
     effects (each flag is the EffectSet field of that name; the speed is computed with granular contact only, for
     the near pairs of contacts.make_near_pairs, else 0).
 
-    ``sums`` (chunks, N, 7) holds what the pair, link and wall kernels added per chunk (kernels/contacts.py); each
+    ``sums`` (chunks, N, 6) holds what the pair, link and wall kernels added per chunk (kernels/contacts.py); each
     body adds its rows in chunk order and clears them. Each body's force and torque are read only between calls
     and written when ``store_outputs`` (the time loop asks on a call's last step).
     """

@@ -371,8 +371,8 @@ def _scatter(
 @functools.lru_cache(maxsize=None)
 def make_pair_chunk(friction: bool, hertz_mindlin: bool):
     """Return ``pair_chunk(bodies, pairs, near, out, lo, hi, dt, store_energy) -> (largest overlap ratio,
-    shear-kinematics work [J])`` for the given effects (EffectSet fields), compiled on its own: the interaction pass (kernels/interactions.py) calls it for
-    each chunk.
+    shear-kinematics work [J])`` for the given effects (EffectSet fields), compiled on its own: the interaction pass
+    (kernels/interactions.py) calls it for each chunk.
 
     The pairs ``near[lo:hi]`` (one chunk's near pairs, :func:`make_near_pairs`: every pair of the chunk that can
     touch in this step, in list order): each touching pair's force and torque are added to both bodies' rows of the
@@ -435,8 +435,9 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
 @numba.njit(cache=True)
 def add_pair_friction(owner, other, pair_friction, body_friction):
     """Add each pair's slip dissipation (``pair_friction`` (P,) J) to its two bodies' (``body_friction`` (N,) J),
-    half each, in pair order. The simulation books the pairs' slip to the bodies so before each rebuild of the list
-    (whatever the calls, then, the same sums in the same order) and adds it to a copy where a per-body figure is read."""
+    half each, in pair order. The simulation books the pairs' slip to the bodies this way before each rebuild of the
+    list (so the same sums in the same order, however the steps are cut into calls), and adds it to a copy where a
+    per-body figure is read (``Simulation.friction_dissipation_per_body``)."""
     for p in range(pair_friction.shape[0]):
         dissipated = pair_friction[p]
         if dissipated != 0.0:

@@ -1,7 +1,7 @@
 """Flat, unsigned indexing of the engine's row arrays inside the hot kernels.
 
 The pair, link, pressure, body and near-pair kernels take each (rows, width) array of the state (positions,
-velocities, spins (N, 3), contact histories (P, 3), the interaction sums (chunks, N, 7)) as its flat view,
+velocities, spins (N, 3), contact histories (P, 3), the interaction sums (chunks, N, 6)) as its flat view,
 ``array.reshape(-1)`` (the same memory, no copy), and address element [row, column] as ``flat_index(row, width,
 column)``; the wall pass, over a few hundred particles, indexes its own arrays 2-D and only its layer of the sums
 flat. Why: indexed as 2-D, every access multiplies
