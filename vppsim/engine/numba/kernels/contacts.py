@@ -346,10 +346,10 @@ def _pair_law(hertz_mindlin, friction, block, n, dt):
 
 @numba.njit(inline="always", cache=True)
 def _scatter(
-    block, n, listed, owner, other, penetration, shear, last_normal, elastic, friction, out, store_energy, largest,
-    work,
+    block, n, listed, owner, other, penetration, shear, last_normal, elastic, pair_friction, out, store_energy,
+    largest, work,
 ):
-    """Write the block's pairs' history, add their slip to their own ledger ``friction`` and their forces and
+    """Write the block's pairs' history, add their slip to their own ledger ``pair_friction`` and their forces and
     torques to both bodies' rows of the layer ``out``, in pair order (``shear``, ``last_normal`` and ``out`` flat
     views, kernels/flat.py). Returns the larger of ``largest`` and the block's largest overlap ratio, and ``work``
     plus the block's shear-kinematics work."""
@@ -363,7 +363,7 @@ def _scatter(
             elastic[q] = block[cell(ENERGY, e)]
         store_rows(shear, q, block, SHEAR_X, e)
         store_rows(last_normal, q, block, NORMAL_X, e)
-        friction[q] += block[cell(SLIP, e)]
+        pair_friction[q] += block[cell(SLIP, e)]
         work += scatter_interaction(block, e, i, j, out, False, 0.0, 0.0, 0.0)
     return largest, work
 
@@ -411,7 +411,7 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
         last_normal = pairs.normal.reshape(-1)
         penetration = pairs.penetration
         elastic = pairs.elastic_energy
-        friction = pairs.friction_dissipation
+        pair_friction = pairs.friction_dissipation
         chunk_max = 0.0
         chunk_work = 0.0
         block = np.empty(BLOCK_ROWS * BLOCK_WIDTH)
@@ -424,8 +424,8 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
             )
             _pair_law(HERTZ_MINDLIN, FRICTION, block, n, dt)
             chunk_max, chunk_work = _scatter(
-                block, n, listed, owner, other, penetration, shear, last_normal, elastic, friction, out, store_energy,
-                chunk_max, chunk_work,
+                block, n, listed, owner, other, penetration, shear, last_normal, elastic, pair_friction, out,
+                store_energy, chunk_max, chunk_work,
             )
         return chunk_max, chunk_work
 
