@@ -378,8 +378,8 @@ def make_pair_chunk(friction: bool, hertz_mindlin: bool):
     touch in this step, in list order): each touching pair's force and torque are added to both bodies' rows of the
     layer ``out``, a flat view (N * 6,) (kernels/flat.py; Newton's third law: one evaluation per pair), its slip to
     its own ledger ``pairs.friction_dissipation``, its history (shear force, normal) and u_n written, and its stored
-    energy when
-    ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's last step).
+    energy when ``store_energy`` (a state function, read only between calls: the time loop asks for it on a call's
+    last step).
     Returns the chunk's largest overlap ratio u_n / min(r_i, r_j) and its pairs' shear-kinematics work, summed in
     pair order.
 

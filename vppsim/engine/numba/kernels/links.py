@@ -148,10 +148,9 @@ def make_link_chunk(foil_bending: bool):
 
     Links ``lo:hi``: each link's force and torque are added to both particles' rows of the layer ``out`` (its flat
     view (N * 6,), kernels/flat.py), its shear-kinematics work to the chunk's total (summed in link order, returned),
-    and the link's own history written; its outputs (force
-    on the first particle, stored energy) when ``store_outputs`` (read only between calls: the time loop asks for
-    them on a call's last step). The chunk runs in blocks of ``contacts.BLOCK_WIDTH`` links: gathered, computed
-    as vectors, scattered (the pair chunks' scheme).
+    and the link's own history written; its outputs (force on the first particle, stored energy) when
+    ``store_outputs`` (read only between calls: the time loop asks for them on a call's last step). The chunk runs
+    in blocks of ``contacts.BLOCK_WIDTH`` links: gathered, computed as vectors, scattered (the pair chunks' scheme).
     """
     FOIL_BENDING = foil_bending
 

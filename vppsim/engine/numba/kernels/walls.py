@@ -117,9 +117,8 @@ def make_wall_chunk(
     The wall contacts of the particle-wall list's particles ``lo:hi``: each touching contact's force and torque are
     added to its particle's row of the layer ``out`` (its flat view (N * 6,), kernels/flat.py) and its slip to the
     particle's ``friction_dissipation``, in candidate order (a particle is in one chunk, so no writes race), and its
-    shear-kinematics work to the chunk's total. Each contact keeps its
-    shear history and u_n; its force and stored energy (read only between calls) are written when
-    ``store_outputs``. A contact that opens, or whose wall is
+    shear-kinematics work to the chunk's total. Each contact keeps its shear history and u_n; its force and stored
+    energy (read only between calls) are written when ``store_outputs``. A contact that opens, or whose wall is
     switched off (a plane not active, the membrane for a particle that has not passed it: foil spheres never do),
     clears its slots whenever that happens. A driven plate's force on a particle does work on it: the drive's, booked
     in that particle's ``drive_work``.
