@@ -4,10 +4,11 @@
 
 Builds the list (``neighbours.build_pairs``: the search, the law's per-pair constants and the shear history carried
 from the current list) of the saved Table-1 drive state ``--builds`` times on each thread count and prints the best
-and the median [ms] and the pairs listed. The drive rebuilds about every 100 steps while the bench's windows, which
-start where its amplitude ramps in, rebuild rarely, so the build is timed here on its own. To compare two trees, run
-this for each in turn, a few times alternating (the machine drifts from minute to minute): in session 18, medians
-on two threads 7.0-7.3 ms at 51c68d1 and 2.8-3.2 ms at 872c9da, on one 12.8-14.2 and 4.1-5.1 ms.
+and the median [ms] and the pairs listed. The drive rebuilds about every 400 steps at the default skin (0.8 r_min;
+every ~90 at 0.2) while the bench's windows, which start where its amplitude ramps in, rebuild rarely, so the build
+is timed here on its own. To compare two trees, run this for each in turn, a few times alternating (the machine
+drifts from minute to minute): in session 18, medians on two threads 7.0-7.3 ms at 51c68d1 and 2.8-3.2 ms at
+872c9da, on one 12.8-14.2 and 4.1-5.1 ms (at the skin of 0.2 r_min of then).
 """
 
 from __future__ import annotations

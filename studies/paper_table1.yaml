@@ -73,7 +73,7 @@ numerics:
     foil: auto
   inertial_number_max: 1.0e-3  # quasi-static limit of the drive
   time_scaling: 1.0            # no extra protocol speed-up
-  neighbour_skin: 0.2
+  neighbour_skin: 0.8          # Verlet skin / r_min: a build every ~400 drive steps (0.2: every ~90)
   threads: 0                   # all cores
   seed: 1
   max_overlap_ratio: 0.25       # guard; the driven rings press outer granules to ~0.1 r_kf
