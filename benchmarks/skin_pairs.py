@@ -20,23 +20,8 @@ from __future__ import annotations
 
 import argparse
 import copy
-import dataclasses
 import statistics
 import time
-
-
-def _study_port(study, threads: int):
-    """A fresh engine port and protocol run of ``study`` (a path) on ``threads`` threads."""
-    from vppsim.engine import driver
-    from vppsim.engine.backend import scene_geometry
-    from vppsim.engine.numba.backend import NumbaBackend
-    from vppsim.scene.build import build_protocol, build_scene
-    from vppsim.spec.load import load_spec
-
-    spec = load_spec(study, [f"numerics.threads={threads}"])
-    scene, protocol = build_scene(spec), build_protocol(spec)
-    port = NumbaBackend().port(scene, protocol)
-    return port, driver.ProtocolRun(port, dataclasses.asdict(protocol), scene_geometry(scene))
 
 
 def start_state(scene: str, threads: int, fill_steps: int):
@@ -49,12 +34,12 @@ def start_state(scene: str, threads: int, fill_steps: int):
         sim.controls.drive_time_origin = sim.time - sim.controls.drive_ramp_time
         return sim
     if scene == "table1-fill":
-        port, run = _study_port(bench.STUDIES / "paper_table1.yaml", threads)
+        port, run = bench.study_run(bench.STUDIES / "paper_table1.yaml", [], threads)
         driver.FillStage().begin(run)
         port.sim.advance(fill_steps)
         return port.sim
     if scene == "quick-drive":
-        port, run = _study_port(bench.STUDIES / "quick.yaml", threads)
+        port, run = bench.study_run(bench.STUDIES / "quick.yaml", [], threads)
         run.run(until="pressurise")
         run.apply_numerics("oscillate")
         driver.OscillateStage().begin(run)

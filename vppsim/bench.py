@@ -172,8 +172,9 @@ def bench_column(threads_list: list[int], steps: int, effects: bool = True, repe
     ]
 
 
-def bench_study(name: str, study: Path, overrides: list[str], threads: int, steps: int | None) -> list[BenchEntry]:
-    """Per-stage rates of a study's protocol (``steps`` None: the whole protocol; else the first fill steps)."""
+def study_run(study: Path, overrides: list[str], threads: int):
+    """A fresh Numba engine port of ``study`` (with the ``field=value`` ``overrides``) on ``threads`` threads and its
+    protocol run, not yet started: ``(port, run)``."""
     from vppsim.engine import driver
     from vppsim.engine.backend import scene_geometry
     from vppsim.engine.numba.backend import NumbaBackend
@@ -183,7 +184,15 @@ def bench_study(name: str, study: Path, overrides: list[str], threads: int, step
     spec = load_spec(study, [*overrides, f"numerics.threads={threads}"])
     scene, protocol = build_scene(spec), build_protocol(spec)
     port = NumbaBackend().port(scene, protocol)
-    run = driver.ProtocolRun(port, dataclasses.asdict(protocol), scene_geometry(scene))
+    return port, driver.ProtocolRun(port, dataclasses.asdict(protocol), scene_geometry(scene))
+
+
+def bench_study(name: str, study: Path, overrides: list[str], threads: int, steps: int | None) -> list[BenchEntry]:
+    """Per-stage rates of a study's protocol (``steps`` None: the whole protocol; else the first fill steps)."""
+    from vppsim.engine import driver
+
+    port, run = study_run(study, overrides, threads)
+    scene = port.scene
     if steps is not None:
         driver.FillStage().begin(run)  # the fill stage's effects and loads, as the driver sets them
         wall = _time_steps(port.sim, steps)
