@@ -8,7 +8,7 @@ import json
 import pytest
 from conftest import FIT_OVERRIDES, QUICK_STUDY, TRUE_VALUES, vppsim
 
-from vppsim.fit.calibrate import excitation_overrides
+from vppsim.fit.calibrate import MINIMUM_SPREAD_TRIALS, excitation_overrides
 from vppsim.spec.load import load_spec
 from vppsim_tests_seeds import seed_override
 
@@ -42,12 +42,22 @@ def test_known_values_are_recovered_within_10_percent_or_the_stated_noise_spread
     assert len(summary["noise_distances"]) == 3 and summary["noise_floor"] > 0
     assert len(summary["best_seed_distances"]) == 3 and summary["packing_distance"] > 0
     assert summary["spread_threshold"] >= summary["best_objective"] + summary["packing_distance"]
+    with open(out / "trials.csv", newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    # A spread is resolved (a claim of precision) exactly when enough trials lie within the noise of the best.
+    within_noise = sum(row["within_noise_of_best"] == "True" for row in rows)
     identified = []
     for fit in summary["fits"]:
         true, (low, high) = TRUE_VALUES[fit["field"]], SEARCH_RANGES[fit["field"]]
+        assert fit["resolved"] == (within_noise >= MINIMUM_SPREAD_TRIALS), (fit, within_noise)
+        within_tolerance = abs(fit["best"] - true) <= RECOVERY_TOLERANCE * true
+        if not fit["resolved"]:
+            # The calibration states no spread (the budget did not sample the best's neighbourhood), so only a best
+            # within 10 % of the truth identifies the field; a point "spread" is no claim to check the truth against.
+            identified.append(within_tolerance)
+            continue
         # Within 10 % of the truth, or — where the noise allows no more — the truth inside the spread of the trials
         # the noise cannot tell from the best.
-        within_tolerance = abs(fit["best"] - true) <= RECOVERY_TOLERANCE * true
         assert within_tolerance or fit["spread_low"] <= true <= fit["spread_high"], fit
         accepted_low = min(fit["spread_low"], true * (1 - RECOVERY_TOLERANCE))
         accepted_high = max(fit["spread_high"], true * (1 + RECOVERY_TOLERANCE))
@@ -59,8 +69,6 @@ def test_known_values_are_recovered_within_10_percent_or_the_stated_noise_spread
     for fit in summary["fits"]:
         section, name = fit["field"].split(".")
         assert getattr(getattr(best, section), name) == pytest.approx(fit["best"], rel=1e-12)
-    with open(out / "trials.csv", newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
     assert [int(row["trial"]) for row in rows] == list(range(16))
     best_row = min((row for row in rows if row["state"] == "COMPLETE"), key=lambda row: float(row["objective"]))
     assert int(best_row["trial"]) == summary["best_trial"]
