@@ -65,8 +65,7 @@ def main() -> None:
     simulations = {}
     for skin in skins:
         sim = copy.deepcopy(start)
-        sim.params = sim.params._replace(skin=skin * smallest_radius)
-        sim._needs_rebuild = True
+        sim.set_skin(skin * smallest_radius)
         simulations[skin] = sim
     step_times = {skin: [] for skin in skins}
     builds = {skin: [] for skin in skins}

@@ -98,6 +98,29 @@ def test_history_survives_rebuilds(scenes, skin):
     np.testing.assert_allclose(friction_often, friction_once, rtol=0.0, atol=1e-10 * friction_once.max())
 
 
+def test_a_skin_set_mid_run_rebuilds_the_list_and_changes_no_number(scenes):
+    """``Simulation.set_skin`` mid run: the run with a tiny skin switched to a huge one rebuilds its list once, then
+    never again, and stays the very same run, number for number, as one at the huge skin from the start (the
+    settling frictional column). A bad skin is refused."""
+    scene, dt = settling_column(scenes)
+    once = scenes.simulation(scene, dt, local_damping=0.3, skin=20 * scenes.RADIUS)
+    switched = scenes.simulation(scene, dt, local_damping=0.3, skin=1e-5 * scenes.RADIUS)
+    for sim in (once, switched):
+        sim.advance(500)
+    builds_before = switched.neighbour_builds
+    assert builds_before > 10
+    switched.set_skin(20 * scenes.RADIUS)
+    assert switched.params.skin == 20 * scenes.RADIUS
+    for sim in (once, switched):
+        sim.advance(500)
+    assert switched.neighbour_builds == builds_before + 1
+    for name in ("position", "velocity", "angular_velocity", "force", "torque"):
+        assert np.array_equal(getattr(once.bodies, name), getattr(switched.bodies, name)), name
+    for bad in (0.0, -1e-3, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="Verlet skin"):
+            switched.set_skin(bad)
+
+
 def run_box(scenes, *, threads, parallel, seed=0, steps=2000):
     scene = frictional_box(scenes, seed=seed)
     sim = scenes.simulation(scene, time_step(scenes), local_damping=0.3, threads=threads, max_overlap_ratio=0.3)

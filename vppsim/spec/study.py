@@ -279,9 +279,9 @@ class NumericsSpec(_Section):
         le=2,
         description=(
             "Verlet skin as a fraction of the smallest radius (numerics only: every contact is found at any skin). "
-            "0.8 rebuilds the neighbour list 4x less often than 0.2 and ran the Table-1 drive 1.02-1.17x, its fill "
-            "1.01-1.12x and the quick study's drive 1.07x faster (README, Design, The skin); at 1.0 and more the "
-            "foil lattice's diagonal neighbours (0.83 r_kf apart) fill the list."
+            "A wider skin rebuilds the neighbour list less often but lists more pairs that do not touch; 0.8 was chosen "
+            "from paired timings of the Table-1 drive and fill and the quick study's drive (README, Design, The skin, "
+            "with the ratios); at 1.0 and more the foil lattice's diagonal neighbours (0.83 r_kf apart) fill the list."
         ),
     )
     threads: int = Field(

@@ -115,6 +115,15 @@ class Simulation:
             b.weight_ratio[:] = 1.0 / factors
             self.params = self.params._replace(time_step=float(time_step), local_damping=float(local_damping))
 
+    def set_skin(self, skin: float) -> None:
+        """The Verlet skin [m] of the next steps. The neighbour and particle-wall lists reach r_i + r_j + skin, so
+        they are rebuilt before the next step; no force changes, since every touching pair is in the list at any
+        skin (tests/engine/test_engine_neighbours.py)."""
+        if not (math.isfinite(skin) and skin > 0.0):
+            raise ValueError(f"the Verlet skin must be a positive length in metres, got {skin!r}")
+        self.params = self.params._replace(skin=float(skin))
+        self._needs_rebuild = True
+
     @contextlib.contextmanager
     def _booking_the_stored_energy_change(self):
         """Book what the block changes in the stored energy (masses, contacts or particles taken away) in the
