@@ -1,0 +1,161 @@
+"""Are this machine's cores equal? Each thread of a parallel region timed on its own, on plain arithmetic and on the
+bench column's interaction chunks.
+
+    python benchmarks/core_balance.py [--rounds 10] [--threads 2]
+
+The engine splits every pass into one run per thread, fixed in advance (so its sums do not depend on timing), and
+a pass ends when its slowest thread does. On the 2-core KVM machine of sessions 17-23 one core often ran 15-25 %
+slower than the other for minutes, on arithmetic alone, and which one changed from process to process: two threads
+then reach at most about twice the slower core's speed over the faster's, whatever the engine does. This script
+shows whether that is happening here:
+
+* ``arithmetic``: every thread runs the same loop of independent multiply-adds (no memory traffic);
+* ``column chunks``: every thread runs its chunk of the settled column's interaction pass (pairs and wall
+  contacts, vppsim/bench.py), then the body pass runs, as in a step; ``swapped`` gives each thread the other's
+  chunk, so a slow thread (not a heavy chunk) stays slow.
+
+Each thread reads its core's cycle counter before and after its share; the counts are converted to seconds against
+``time.perf_counter``. Reported per thread: the best and the median over the rounds of 100 repeats each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import numba
+import numpy as np
+from numba import types
+from numba.extending import intrinsic
+
+import vppsim.engine.numba  # noqa: F401  (the engine's threading layer, OpenMP first)
+from vppsim import bench
+from vppsim.engine.numba.kernels.bodies import make_body_kernel
+from vppsim.engine.numba.kernels.contacts import make_near_pairs, make_pair_chunk
+from vppsim.engine.numba.kernels.walls import make_wall_chunk
+from vppsim.engine.numba.step import _subset
+
+REPEATS = 100
+
+
+@intrinsic
+def cycle_counter(typingctx):
+    """The core's cycle counter (LLVM's readcyclecounter: the TSC on x86), as an unsigned 64-bit count."""
+
+    def codegen(context, builder, signature, args):
+        import llvmlite.ir as ir
+
+        function = builder.module.declare_intrinsic("llvm.readcyclecounter", fnty=ir.FunctionType(ir.IntType(64), []))
+        return builder.call(function, [])
+
+    return types.uint64(), codegen
+
+
+@numba.njit
+def _multiply_adds(n):
+    a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = 1.0
+    x = 1.0000001
+    y = 1e-9
+    for _ in range(n):
+        a0 = a0 * x + y
+        a1 = a1 * x + y
+        a2 = a2 * x + y
+        a3 = a3 * x + y
+        a4 = a4 * x + y
+        a5 = a5 * x + y
+        a6 = a6 * x + y
+        a7 = a7 * x + y
+    return a0 + a1 + a2 + a3 + a4 + a5 + a6 + a7
+
+
+@numba.njit(parallel=True)
+def _arithmetic(repeats, n, counts, checksum):
+    """Every thread's cycles over ``repeats`` loops of ``n`` multiply-add rounds, into ``counts[thread]``."""
+    for _ in range(repeats):
+        for thread in numba.prange(counts.shape[0]):
+            began = cycle_counter()
+            checksum[thread] += _multiply_adds(n)
+            counts[thread] += cycle_counter() - began
+
+
+def _column_step(effects):
+    """The column step, timed per thread: each thread's chunk of the interaction pass, then the body pass."""
+    flags = dataclasses.asdict(effects)
+    pair_chunk = make_pair_chunk(effects.friction, effects.hertz_mindlin)
+    wall_chunk = make_wall_chunk(effects.plane_walls, effects.cylinder_wall, effects.fill_tube, effects.friction,
+                                 effects.hertz_mindlin, effects.drive)
+    advance_bodies = make_body_kernel(**_subset(flags, make_body_kernel), parallel=True)
+
+    @numba.njit(parallel=True)
+    def column_step(repeats, bodies, pairs, near, near_end, sums, walls, centres, params, gravity_z, counts, shift):
+        n_chunks = sums.shape[0]
+        n_wall_particles = walls.candidate_particle.shape[0]
+        for _ in range(repeats):
+            for thread in numba.prange(n_chunks):
+                began = cycle_counter()
+                chunk = (thread + shift) % n_chunks
+                out = sums[chunk].reshape(-1)
+                pair_chunk(bodies, pairs, near, out, pairs.chunk_start[chunk], near_end[chunk], params.time_step, False)
+                wall_chunk(bodies, walls, params, out, chunk * n_wall_particles // n_chunks,
+                           (chunk + 1) * n_wall_particles // n_chunks, 0.0, False)
+                counts[thread] += cycle_counter() - began
+            advance_bodies(bodies, sums, centres, params, gravity_z, 0.0, False)
+
+    return column_step
+
+
+def _seconds_per_count() -> float:
+    @numba.njit
+    def read():
+        return cycle_counter()
+
+    read()
+    began, counted = time.perf_counter(), read()
+    time.sleep(0.2)
+    return (time.perf_counter() - began) / float(read() - counted)
+
+
+def _report(label: str, per_round: np.ndarray) -> None:
+    """One line per thread: best and median over the rounds [µs per repeat]."""
+    for thread in range(per_round.shape[1]):
+        times = per_round[:, thread] * 1e6
+        print(f"{label:32s} thread {thread}: best {times.min():7.1f} µs, median {np.median(times):7.1f} µs")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=10)
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    numba.set_num_threads(args.threads)
+    seconds = _seconds_per_count()
+
+    counts = np.zeros(args.threads, dtype=np.uint64)
+    checksum = np.zeros(args.threads)
+    rounds = []
+    for _ in range(args.rounds):
+        counts[:] = 0
+        _arithmetic(REPEATS, 50_000, counts, checksum)
+        rounds.append(counts * seconds / REPEATS)
+    _report("arithmetic", np.array(rounds))
+
+    sim = bench.column_simulation(bench.settled_column(), args.threads)
+    sim.advance(20)
+    pairs, sums = sim._chunked_pairs(), sim._interaction_sums()
+    near = np.empty(pairs.other.shape[0], dtype=np.int64)
+    near_end = np.empty(sums.shape[0], dtype=np.int64)
+    make_near_pairs(True)(sim.bodies, pairs, near, near_end, 0.01 * sim.params.skin)
+    column_step = _column_step(sim.effects)
+    state = (sim.bodies, pairs, near, near_end, sums, sim.walls, sim.centres, sim.params, sim.controls.gravity_z)
+    for shift, label in ((0, "column chunks"), (1, "column chunks, swapped")):
+        rounds = []
+        for _ in range(args.rounds):
+            counts[:] = 0
+            column_step(REPEATS, *state, counts, shift)
+            rounds.append(counts * seconds / REPEATS)
+        _report(label, np.array(rounds))
+
+
+if __name__ == "__main__":
+    main()
