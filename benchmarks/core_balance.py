@@ -9,7 +9,11 @@ slower than the other for minutes, on arithmetic alone, and which one changed fr
 then reach at most about twice the slower core's speed over the faster's, whatever the engine does. This script
 shows whether that is happening here:
 
-* ``arithmetic``: every thread runs the same loop of independent multiply-adds (no memory traffic);
+* ``arithmetic``: every thread runs the same loop of independent multiply-adds (no memory traffic), first on each
+  CPU alone (the others idle), then on all at once; a core whose speed drops when the other runs shares something
+  with it (execution units, power, the host's scheduling); from the two, per round, the most a statically split
+  loop can gain from the extra threads in that spell (threads x the faster CPU alone over the slowest thread at
+  once) and what a split balanced to each thread's speed could (the sum of the threads' speeds at once);
 * ``column chunks``: every thread runs its chunk of the settled column's interaction pass (pairs and wall
   contacts, vppsim/bench.py), then the body pass runs, as in a step; ``swapped`` gives each thread the other's
   chunk, so a slow thread (not a heavy chunk) stays slow.
@@ -22,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import time
 
 import numba
@@ -37,6 +42,7 @@ from vppsim.engine.numba.kernels.walls import make_wall_chunk
 from vppsim.engine.numba.step import _subset
 
 REPEATS = 100
+ARITHMETIC_ROUNDS = 50_000  # multiply-add rounds per repeat: about 0.1 ms
 
 
 @intrinsic
@@ -79,6 +85,26 @@ def _arithmetic(repeats, n, counts, checksum):
             counts[thread] += cycle_counter() - began
 
 
+def _arithmetic_alone(seconds: float, threads: int) -> np.ndarray:
+    """The arithmetic loop on one thread, run on each of the first ``threads`` CPUs of this process in turn, the
+    others idle [s per repeat], shape (threads,)."""
+    cpus = sorted(os.sched_getaffinity(0))[:threads]
+    numba.set_num_threads(1)
+    counts = np.zeros(1, dtype=np.uint64)
+    checksum = np.zeros(1)
+    per_cpu = np.empty(len(cpus))
+    try:
+        for index, cpu in enumerate(cpus):
+            os.sched_setaffinity(0, {cpu})  # this thread only: the one that runs a single-threaded prange
+            counts[:] = 0
+            _arithmetic(REPEATS, ARITHMETIC_ROUNDS, counts, checksum)
+            per_cpu[index] = counts[0] * seconds / REPEATS
+    finally:
+        os.sched_setaffinity(0, set(cpus))
+        numba.set_num_threads(threads)
+    return per_cpu
+
+
 def _column_step(effects):
     """The column step, timed per thread: each thread's chunk of the interaction pass, then the body pass."""
     flags = dataclasses.asdict(effects)
@@ -116,11 +142,11 @@ def _seconds_per_count() -> float:
     return (time.perf_counter() - began) / float(read() - counted)
 
 
-def _report(label: str, per_round: np.ndarray) -> None:
-    """One line per thread: best and median over the rounds [µs per repeat]."""
-    for thread in range(per_round.shape[1]):
-        times = per_round[:, thread] * 1e6
-        print(f"{label:32s} thread {thread}: best {times.min():7.1f} µs, median {np.median(times):7.1f} µs")
+def _report(label: str, per_round: np.ndarray, unit: str = "thread") -> None:
+    """One line per thread (or CPU): best and median over the rounds [µs per repeat]."""
+    for index in range(per_round.shape[1]):
+        times = per_round[:, index] * 1e6
+        print(f"{label:32s} {unit} {index}: best {times.min():7.1f} µs, median {np.median(times):7.1f} µs")
 
 
 def main() -> None:
@@ -133,12 +159,22 @@ def main() -> None:
 
     counts = np.zeros(args.threads, dtype=np.uint64)
     checksum = np.zeros(args.threads)
-    rounds = []
+    rounds, alone, ceilings, balanced = [], [], [], []
     for _ in range(args.rounds):
+        alone.append(_arithmetic_alone(seconds, args.threads))
         counts[:] = 0
-        _arithmetic(REPEATS, 50_000, counts, checksum)
+        _arithmetic(REPEATS, ARITHMETIC_ROUNDS, counts, checksum)
         rounds.append(counts * seconds / REPEATS)
-    _report("arithmetic", np.array(rounds))
+        # a statically split loop of this arithmetic on all threads, over the same loop on the faster CPU alone
+        ceilings.append(args.threads * alone[-1].min() / rounds[-1].max())
+        # the same work shared in proportion to each thread's speed (a dynamic schedule at no cost)
+        balanced.append(alone[-1].min() * np.sum(1.0 / rounds[-1]))
+    _report("arithmetic, each CPU alone", np.array(alone), unit="CPU   ")
+    _report("arithmetic, all at once", np.array(rounds))
+    print(f"{'static split over one thread':32s} median {np.median(ceilings):.2f}x "
+          f"(rounds {min(ceilings):.2f}-{max(ceilings):.2f}x; {args.threads} would be equal, uncontended cores)")
+    print(f"{'balanced split over one thread':32s} median {np.median(balanced):.2f}x "
+          f"(rounds {min(balanced):.2f}-{max(balanced):.2f}x)")
 
     sim = bench.column_simulation(bench.settled_column(), args.threads)
     sim.advance(20)
