@@ -1,7 +1,7 @@
-"""Are this machine's cores equal? Each thread of a parallel region timed on its own, on plain arithmetic and on the
-bench column's interaction chunks.
+"""Are this machine's cores equal, and do they slow each other down? Each thread of a parallel region timed on its
+own, on plain arithmetic and on the bench scenes' steps, part by part.
 
-    python benchmarks/core_balance.py [--rounds 10] [--threads 2]
+    python benchmarks/core_balance.py [--rounds 10] [--threads 2] [--scenes column,table1-drive]
 
 The engine splits every pass into one run per thread, fixed in advance (so its sums do not depend on timing), and
 a pass ends when its slowest thread does. On the 2-core KVM machine of sessions 17-23 one core often ran 15-25 %
@@ -14,12 +14,16 @@ shows whether that is happening here:
   with it (execution units, power, the host's scheduling); from the two, per round, the most a statically split
   loop can gain from the extra threads in that spell (threads x the faster CPU alone over the slowest thread at
   once) and what a split balanced to each thread's speed could (the sum of the threads' speeds at once);
-* ``column chunks``: every thread runs its chunk of the settled column's interaction pass (pairs and wall
-  contacts, vppsim/bench.py), then the body pass runs, as in a step; ``swapped`` gives each thread the other's
-  chunk, so a slow thread (not a heavy chunk) stays slow.
+* the scenes (``column``, ``table1-drive``: vppsim/bench.py): each chunk of the interaction pass timed part by part
+  (its pairs, links, pressure centres, wall contacts), then the body pass, as in a step; ``alone``: one thread runs
+  the chunks in turn; ``at once``: every thread its chunk, as the engine runs them; ``swapped``: every thread the
+  other's chunk, so a slow thread (not a heavy chunk) stays slow. A chunk's time at once over its time alone is
+  what running beside the other threads costs it (shared caches, memory bandwidth), apart from any imbalance
+  between the chunks.
 
 Each thread reads its core's cycle counter before and after its share; the counts are converted to seconds against
-``time.perf_counter``. Reported per thread: the best and the median over the rounds of 100 repeats each.
+``time.perf_counter``. Reported: the best and the median over the rounds of 100 repeats each (the arithmetic), the
+median over the rounds (the scenes).
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ import vppsim.engine.numba  # noqa: F401  (the engine's threading layer, OpenMP 
 from vppsim import bench
 from vppsim.engine.numba.kernels.bodies import make_body_kernel
 from vppsim.engine.numba.kernels.contacts import make_near_pairs, make_pair_chunk
+from vppsim.engine.numba.kernels.links import make_link_chunk
+from vppsim.engine.numba.kernels.pressure import pressure_chunk
 from vppsim.engine.numba.kernels.walls import make_wall_chunk
 from vppsim.engine.numba.step import _subset
 
@@ -105,30 +111,100 @@ def _arithmetic_alone(seconds: float, threads: int) -> np.ndarray:
     return per_cpu
 
 
-def _column_step(effects):
-    """The column step, timed per thread: each thread's chunk of the interaction pass, then the body pass."""
+PARTS = ("pairs", "links", "pressure", "walls")
+
+
+def _scene_step(effects):
+    """A step of a scene, timed part by part: each chunk's pairs, links, pressure and wall contacts (the interaction
+    pass of kernels/interactions.py, each part only where the scene has it), then the body pass."""
     flags = dataclasses.asdict(effects)
+    GRANULAR_CONTACT = effects.granular_contact
+    FOIL_LINKS = effects.foil_links
+    PRESSURE = effects.pressure
+    WALLS = effects.plane_walls or effects.cylinder_wall or effects.fill_tube
     pair_chunk = make_pair_chunk(effects.friction, effects.hertz_mindlin)
+    link_chunk = make_link_chunk(effects.foil_bending)
     wall_chunk = make_wall_chunk(effects.plane_walls, effects.cylinder_wall, effects.fill_tube, effects.friction,
                                  effects.hertz_mindlin, effects.drive)
     advance_bodies = make_body_kernel(**_subset(flags, make_body_kernel), parallel=True)
 
     @numba.njit(parallel=True)
-    def column_step(repeats, bodies, pairs, near, near_end, sums, walls, centres, params, gravity_z, counts, shift):
+    def scene_step(repeats, bodies, pairs, near, near_end, sums, links, centres, walls, params, gravity_z, pressure,
+                   counts, body_counts, shift):
+        """``counts[thread, part]``: cycles of each thread's parts; ``body_counts[0]``: the body passes'."""
         n_chunks = sums.shape[0]
+        n_links = links.first.shape[0]
+        n_centres = centres.centre.shape[0]
         n_wall_particles = walls.candidate_particle.shape[0]
         for _ in range(repeats):
             for thread in numba.prange(n_chunks):
-                began = cycle_counter()
                 chunk = (thread + shift) % n_chunks
                 out = sums[chunk].reshape(-1)
-                pair_chunk(bodies, pairs, near, out, pairs.chunk_start[chunk], near_end[chunk], params.time_step, False)
-                wall_chunk(bodies, walls, params, out, chunk * n_wall_particles // n_chunks,
-                           (chunk + 1) * n_wall_particles // n_chunks, 0.0, False)
-                counts[thread] += cycle_counter() - began
+                began = cycle_counter()
+                if GRANULAR_CONTACT:
+                    pair_chunk(bodies, pairs, near, out, pairs.chunk_start[chunk], near_end[chunk], params.time_step,
+                               False)
+                after_pairs = cycle_counter()
+                if FOIL_LINKS:
+                    link_chunk(bodies, links, params, out, chunk * n_links // n_chunks,
+                               (chunk + 1) * n_links // n_chunks, False)
+                after_links = cycle_counter()
+                if PRESSURE:
+                    pressure_chunk(bodies, centres, chunk * n_centres // n_chunks, (chunk + 1) * n_centres // n_chunks,
+                                   pressure)
+                after_pressure = cycle_counter()
+                if WALLS:
+                    wall_chunk(bodies, walls, params, out, chunk * n_wall_particles // n_chunks,
+                               (chunk + 1) * n_wall_particles // n_chunks, 0.0, False)
+                counts[thread, 0] += after_pairs - began
+                counts[thread, 1] += after_links - after_pairs
+                counts[thread, 2] += after_pressure - after_links
+                counts[thread, 3] += cycle_counter() - after_pressure
+            before_bodies = cycle_counter()
             advance_bodies(bodies, sums, centres, params, gravity_z, 0.0, False)
+            body_counts[0] += cycle_counter() - before_bodies
 
-    return column_step
+    return scene_step
+
+
+def _scene_state(scene: str, threads: int) -> tuple:
+    """The bench scene's simulation after 20 steps, as the arguments of a scene step (its near pairs gathered)."""
+    sim = bench.column_simulation(bench.settled_column(), threads) if scene == "column" else bench.table1_drive(threads)
+    sim.advance(20)
+    pairs, sums = sim._chunked_pairs(), sim._interaction_sums()
+    near = np.empty(pairs.other.shape[0], dtype=np.int64)
+    near_end = np.empty(sums.shape[0], dtype=np.int64)
+    make_near_pairs(True)(sim.bodies, pairs, near, near_end, 0.01 * sim.params.skin)
+    return sim.effects, (sim.bodies, pairs, near, near_end, sums, sim.links, sim.centres, sim.walls, sim.params,
+                         sim.controls.gravity_z, sim.controls.pressure)
+
+
+def _time_scene(scene: str, threads: int, rounds: int, seconds: float) -> None:
+    """Each chunk's parts alone (one thread runs the chunks in turn), at once (``threads`` threads) and at once
+    with the chunks swapped between the threads, rounds interleaved; medians over the rounds [µs per step]."""
+    effects, state = _scene_state(scene, threads)
+    scene_step = _scene_step(effects)
+    modes = (("at once", threads, 0), ("alone", 1, 0), ("at once, swapped", threads, 1))
+    per_mode = {label: ([], []) for label, _, _ in modes}
+    for _ in range(rounds):
+        for label, mode_threads, shift in modes:
+            numba.set_num_threads(mode_threads)
+            counts = np.zeros((threads, len(PARTS)), dtype=np.uint64)
+            body_counts = np.zeros(1, dtype=np.uint64)
+            scene_step(REPEATS, *state, counts, body_counts, shift)
+            per_mode[label][0].append(counts * seconds / REPEATS * 1e6)
+            per_mode[label][1].append(body_counts[0] * seconds / REPEATS * 1e6)
+    numba.set_num_threads(threads)
+    alone = np.median(np.array(per_mode["alone"][0]), axis=0)
+    for label, _, shift in modes:
+        parts = np.median(np.array(per_mode[label][0]), axis=0)
+        for thread in range(threads):
+            chunk = (thread + shift) % threads
+            spelled = ", ".join(f"{name} {parts[thread, k]:6.1f}" for k, name in enumerate(PARTS))
+            slower = parts[thread].sum() / alone[chunk].sum()
+            print(f"{scene} {label:17s} chunk {chunk} (thread {thread}): {spelled} = {parts[thread].sum():6.1f} µs"
+                  f" ({slower:.2f}x alone)")
+        print(f"{scene} {label:17s} body pass {np.median(per_mode[label][1]):6.1f} µs")
 
 
 def _seconds_per_count() -> float:
@@ -153,6 +229,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=10)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--scenes", default="column,table1-drive", help="comma-separated: column, table1-drive")
     args = parser.parse_args()
     numba.set_num_threads(args.threads)
     seconds = _seconds_per_count()
@@ -176,21 +253,8 @@ def main() -> None:
     print(f"{'balanced split over one thread':32s} median {np.median(balanced):.2f}x "
           f"(rounds {min(balanced):.2f}-{max(balanced):.2f}x)")
 
-    sim = bench.column_simulation(bench.settled_column(), args.threads)
-    sim.advance(20)
-    pairs, sums = sim._chunked_pairs(), sim._interaction_sums()
-    near = np.empty(pairs.other.shape[0], dtype=np.int64)
-    near_end = np.empty(sums.shape[0], dtype=np.int64)
-    make_near_pairs(True)(sim.bodies, pairs, near, near_end, 0.01 * sim.params.skin)
-    column_step = _column_step(sim.effects)
-    state = (sim.bodies, pairs, near, near_end, sums, sim.walls, sim.centres, sim.params, sim.controls.gravity_z)
-    for shift, label in ((0, "column chunks"), (1, "column chunks, swapped")):
-        rounds = []
-        for _ in range(args.rounds):
-            counts[:] = 0
-            column_step(REPEATS, *state, counts, shift)
-            rounds.append(counts * seconds / REPEATS)
-        _report(label, np.array(rounds))
+    for scene in args.scenes.split(","):
+        _time_scene(scene, args.threads, args.rounds, seconds)
 
 
 if __name__ == "__main__":
