@@ -30,15 +30,21 @@ DRIVEN = 2
 
 
 @numba.njit(inline="always", cache=True)
-def _damp(acceleration, velocity, dt, damping):
-    """Yade's Cundall local damping of one component: a (1 - λ sign(a (v + a dt/2))).
+def _damp(acceleration, velocity, dt, damped_down, damped_up):
+    """Yade's Cundall local damping of one component: a (1 - λ sign(a (v + a dt/2))), with the two factors 1 - λ
+    (``damped_down``) and 1 + λ (``damped_up``) computed once per call of the pass.
 
-    Branch-free: the sign of the product is random from component to component, so branches on it mispredict. The
-    sign as the difference of two float selects, not of two integers converted (the same value, exactly): the
-    column 1.06x on one thread (10 paired windows, quartiles 1.04-1.12)."""
+    The factor selected, not computed from the sign: the same value to the last bit (λ·1, λ·(-1) and λ·0 are exact,
+    so 1 - λ·sign is 1 - λ, 1 + λ or 1; a NaN product selects 1, as its sign 0 did), one multiplication a component
+    instead of three operations on the critical path. Branch-free: the sign of the product is random from component
+    to component, so branches on it mispredict. Measured on the bench column, the body pass in its steps (the
+    interaction pass before each; this and the sign's form alternated on one state, 20 rounds of 100 steps):
+    168 -> 153 µs on one thread (1.09x, quartiles 1.09-1.10), 101 -> 92 µs on two (1.08x)."""
     product = acceleration * (velocity + 0.5 * dt * acceleration)
-    sign = (product > 0.0) * 1.0 - (product < 0.0) * 1.0
-    return acceleration * (1.0 - damping * sign)
+    # two selects, each its own statement: nested, Numba's if-else made branches (vucomisd and jumps, seen in the asm)
+    factor = damped_down if product > 0.0 else 1.0
+    factor = damped_up if product < 0.0 else factor
+    return acceleration * factor
 
 
 @functools.lru_cache(maxsize=None)
@@ -93,7 +99,8 @@ def make_body_kernel(
         layers = sums.reshape(-1)
         centre_force = centres.force.reshape(-1)
         dt = params.time_step
-        lam = params.local_damping
+        damped_down = 1.0 - params.local_damping  # the damping factors (_damp)
+        damped_up = 1.0 + params.local_damping
         max_shift_sq = 0.0
         max_speed_sq = 0.0
         for body in numba.prange(n_bodies):
@@ -167,12 +174,12 @@ def make_body_kernel(
                 wy0 = spin[flat_index(a, 3, 1)]
                 wz0 = spin[flat_index(a, 3, 2)]
                 if LOCAL_DAMPING:
-                    dax = _damp(ax, vx0, dt, lam)
-                    day = _damp(ay, vy0, dt, lam)
-                    daz = _damp(az, vz0, dt, lam)
-                    dbx = _damp(bx, wx0, dt, lam)
-                    dby = _damp(by, wy0, dt, lam)
-                    dbz = _damp(bz, wz0, dt, lam)
+                    dax = _damp(ax, vx0, dt, damped_down, damped_up)
+                    day = _damp(ay, vy0, dt, damped_down, damped_up)
+                    daz = _damp(az, vz0, dt, damped_down, damped_up)
+                    dbx = _damp(bx, wx0, dt, damped_down, damped_up)
+                    dby = _damp(by, wy0, dt, damped_down, damped_up)
+                    dbz = _damp(bz, wz0, dt, damped_down, damped_up)
                     # work of the damping force over the step, m (a - a_damped)·v_mean dt, and of its torque
                     vmx = vx0 + 0.5 * dt * dax
                     vmy = vy0 + 0.5 * dt * day
