@@ -16,10 +16,11 @@ shows whether that is happening here:
   once) and what a split balanced to each thread's speed could (the sum of the threads' speeds at once);
 * the scenes (``column``, ``table1-drive``: vppsim/bench.py): each chunk of the interaction pass timed part by part
   (its pairs, links, pressure centres, wall contacts), then the body pass, as in a step; ``alone``: one thread runs
-  the chunks in turn; ``at once``: every thread its chunk, as the engine runs them; ``swapped``: every thread the
-  other's chunk, so a slow thread (not a heavy chunk) stays slow. A chunk's time at once over its time alone is
-  what running beside the other threads costs it (shared caches, memory bandwidth), apart from any imbalance
-  between the chunks.
+  the chunks in turn, and the body pass; ``at once``: every thread its chunk, as the engine runs them; ``swapped``:
+  every thread the other's chunk, so a slow thread (not a heavy chunk) stays slow. A chunk's time at once over its
+  time alone is what running beside the other threads costs it (shared caches, memory bandwidth), apart from any
+  imbalance between the chunks. The modes take turns on one state, which moves on without new near pairs or
+  neighbour lists: these are timings of the same work, not a simulation.
 
 Each thread reads its core's cycle counter before and after its share; the counts are converted to seconds against
 ``time.perf_counter``. Reported: the best and the median over the rounds of 100 repeats each (the arithmetic), the
