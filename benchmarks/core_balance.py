@@ -95,7 +95,8 @@ def _arithmetic(repeats, n, counts, checksum):
 def _arithmetic_alone(seconds: float, threads: int) -> np.ndarray:
     """The arithmetic loop on one thread, run on each of the first ``threads`` CPUs of this process in turn, the
     others idle [s per repeat], shape (threads,)."""
-    cpus = sorted(os.sched_getaffinity(0))[:threads]
+    allowed = os.sched_getaffinity(0)
+    cpus = sorted(allowed)[:threads]
     numba.set_num_threads(1)
     counts = np.zeros(1, dtype=np.uint64)
     checksum = np.zeros(1)
@@ -107,7 +108,7 @@ def _arithmetic_alone(seconds: float, threads: int) -> np.ndarray:
             _arithmetic(REPEATS, ARITHMETIC_ROUNDS, counts, checksum)
             per_cpu[index] = counts[0] * seconds / REPEATS
     finally:
-        os.sched_setaffinity(0, set(cpus))
+        os.sched_setaffinity(0, allowed)
         numba.set_num_threads(threads)
     return per_cpu
 
